@@ -1,0 +1,234 @@
+"""Stage -> one world-space triangle mesh, with the map back to every mesh prim's own points.
+
+Every UsdGeom.Mesh under the chosen root is read (instance proxies included), at one time code.
+Visible meshes of purpose default or render *shape* the skeleton; all meshes are *bound*, so that
+hidden and proxy meshes follow the rig too.  Broken geometry is refused, naming the prim and what is
+wrong, never silently repaired: a rig built on repaired geometry would not match the file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pxr import Sdf, Tf, Usd, UsdGeom
+
+from .errors import InputError, UsageError
+
+# Below this many points a prim cannot be a character part worth binding on its own; a whole stage
+# below it is refused (issue: "a handful of points").
+MIN_CHARACTER_POINTS = 8
+
+
+@dataclass(frozen=True)
+class MeshPart:
+    """One UsdGeom.Mesh prim as read: its own points in world space and its triangles."""
+
+    path: str
+    points_world: np.ndarray  # (n, 3) float64, the prim's points in the stage's world space
+    triangles: np.ndarray  # (m, 3) int64, indices into points_world
+    local_to_world: np.ndarray  # (4, 4) float64, row-vector convention as Gf.Matrix4d
+    shapes_skeleton: bool  # visible, purpose default/render
+    instance_proxy: bool
+
+    @property
+    def point_count(self) -> int:
+        return len(self.points_world)
+
+
+@dataclass(frozen=True)
+class CharacterMesh:
+    """All mesh parts of a character concatenated; ``vertex_offsets[i]`` starts part i."""
+
+    parts: tuple[MeshPart, ...]
+    vertices: np.ndarray  # (N, 3) float64 world
+    faces: np.ndarray  # (M, 3) int64 into vertices
+    shaping_faces: np.ndarray  # (M,) bool: the face belongs to a part that shapes the skeleton
+    vertex_offsets: np.ndarray  # (P + 1,)
+    up_axis: str
+    meters_per_unit: float
+    root_path: str
+    source: str = ""
+    time: float | None = None
+    notes: tuple[str, ...] = field(default=())
+
+    def part_slice(self, index: int) -> slice:
+        return slice(int(self.vertex_offsets[index]), int(self.vertex_offsets[index + 1]))
+
+
+def open_stage(path: str) -> Usd.Stage:
+    """Open a stage for reading, with payloads loaded; refuse it in one line if it is broken."""
+    import os
+
+    if not os.path.exists(path):
+        raise UsageError(f"{path}: no such file")
+    if os.path.isdir(path):
+        raise UsageError(f"{path}: is a directory, not a USD file")
+    if os.path.getsize(path) == 0:
+        raise InputError(f"{path}: empty file")
+    delegate = _ErrorCollector()
+    try:
+        with delegate:
+            stage = Usd.Stage.Open(path, Usd.Stage.LoadAll)
+    except Tf.ErrorException as exc:
+        raise InputError(f"{path}: not a readable USD file ({_first_line(exc)})") from None
+    if stage is None:
+        raise InputError(f"{path}: not a readable USD file")
+    problems = [str(e) for e in _composition_errors(stage)] + delegate.messages
+    if problems:
+        raise InputError(f"{path}: composition errors: {_first_line(problems[0])}")
+    return stage
+
+
+def read_character(
+    stage: Usd.Stage,
+    root: str | None = None,
+    time: float | None = None,
+) -> CharacterMesh:
+    """Read every mesh under ``root`` (default: the whole stage) into one world-space mesh."""
+    source = stage.GetRootLayer().identifier
+    timecode = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
+    if root is None:
+        root_prim = stage.GetPseudoRoot()
+    else:
+        if not Sdf.Path.IsValidPathString(root):
+            raise UsageError(f"{source}: --prim {root!r} is not a valid prim path")
+        root_prim = stage.GetPrimAtPath(root)
+        if not root_prim or not root_prim.IsValid():
+            raise UsageError(f"{source}: no prim at {root}")
+
+    xform_cache = UsdGeom.XformCache(timecode)
+    parts: list[MeshPart] = []
+    for prim in Usd.PrimRange(root_prim, Usd.TraverseInstanceProxies()):
+        if not prim.IsA(UsdGeom.Mesh):
+            continue
+        part = _read_mesh(prim, timecode, xform_cache, source)
+        if part is not None:
+            parts.append(part)
+
+    if not parts:
+        raise InputError(f"{source}: nothing to rig: no UsdGeom.Mesh with faces under {root_prim.GetPath()}")
+    if not any(p.shapes_skeleton for p in parts):
+        raise InputError(
+            f"{source}: nothing to rig: every mesh under {root_prim.GetPath()} is invisible or guide purpose"
+        )
+    offsets = np.cumsum([0] + [p.point_count for p in parts])
+    vertices = np.concatenate([p.points_world for p in parts])
+    faces = np.concatenate([p.triangles + offsets[i] for i, p in enumerate(parts)])
+    shaping = np.concatenate([np.full(len(p.triangles), p.shapes_skeleton) for p in parts])
+    if int(sum(p.point_count for p in parts if p.shapes_skeleton)) < MIN_CHARACTER_POINTS:
+        raise InputError(f"{source}: nothing to rig: only a handful of points")
+    return CharacterMesh(
+        parts=tuple(parts),
+        vertices=vertices,
+        faces=faces,
+        shaping_faces=shaping,
+        vertex_offsets=offsets,
+        up_axis=str(UsdGeom.GetStageUpAxis(stage)),
+        meters_per_unit=float(UsdGeom.GetStageMetersPerUnit(stage)),
+        root_path=str(root_prim.GetPath()),
+        source=source,
+        time=time,
+    )
+
+
+def _read_mesh(prim: Usd.Prim, timecode, xform_cache, source: str) -> MeshPart | None:
+    mesh = UsdGeom.Mesh(prim)
+    where = f"{source}: {prim.GetPath()}"
+    points = mesh.GetPointsAttr().Get(timecode)
+    counts = mesh.GetFaceVertexCountsAttr().Get(timecode)
+    indices = mesh.GetFaceVertexIndicesAttr().Get(timecode)
+    if points is None or len(points) == 0:
+        if counts:
+            raise InputError(f"{where}: mesh has faces but no points")
+        return None  # an empty mesh prim is a placeholder, not a broken one
+    points = np.asarray(points, dtype=np.float64)
+    counts = np.asarray(counts if counts is not None else [], dtype=np.int64)
+    indices = np.asarray(indices if indices is not None else [], dtype=np.int64)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InputError(f"{where}: points are not 3-vectors")
+    if not np.isfinite(points).all():
+        bad = int((~np.isfinite(points).all(axis=1)).sum())
+        raise InputError(f"{where}: {bad} point(s) are NaN or infinite")
+    if len(counts) == 0:
+        raise InputError(f"{where}: mesh has points but no faces")
+    if (counts < 3).any():
+        raise InputError(f"{where}: faceVertexCounts holds a face of fewer than 3 vertices")
+    if int(counts.sum()) != len(indices):
+        raise InputError(
+            f"{where}: faceVertexCounts add up to {int(counts.sum())} but faceVertexIndices has {len(indices)}"
+        )
+    if len(indices) and (indices.min() < 0 or indices.max() >= len(points)):
+        raise InputError(
+            f"{where}: faceVertexIndices out of range (points: {len(points)}, max index {int(indices.max())})"
+        )
+    triangles = triangulate(counts, indices)
+    if mesh.GetOrientationAttr().Get(timecode) == UsdGeom.Tokens.leftHanded:
+        triangles = triangles[:, ::-1]
+    matrix = np.asarray(xform_cache.GetLocalToWorldTransform(prim), dtype=np.float64)
+    if not np.isfinite(matrix).all() or abs(np.linalg.det(matrix[:3, :3])) < 1e-300:
+        raise InputError(f"{where}: its world transform is singular or not finite")
+    world = points @ matrix[:3, :3] + matrix[3, :3]
+    if not np.isfinite(world).all():
+        raise InputError(f"{where}: points overflow once transformed to world space")
+    area = triangle_areas(world, triangles)
+    if not (area > 0).any():
+        raise InputError(f"{where}: every face is degenerate (zero area)")
+    imageable = UsdGeom.Imageable(prim)
+    visible = imageable.ComputeVisibility(timecode) != UsdGeom.Tokens.invisible
+    purpose = imageable.ComputePurpose()
+    shapes = visible and purpose in (UsdGeom.Tokens.default_, UsdGeom.Tokens.render)
+    return MeshPart(
+        path=str(prim.GetPath()),
+        points_world=world,
+        triangles=triangles[area > 0],
+        local_to_world=matrix,
+        shapes_skeleton=bool(shapes),
+        instance_proxy=prim.IsInstanceProxy(),
+    )
+
+
+def triangulate(counts: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """Fan-triangulate polygons given USD's faceVertexCounts / faceVertexIndices (vectorised)."""
+    counts = np.asarray(counts, dtype=np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    per_face = counts - 2
+    face_of_tri = np.repeat(np.arange(len(counts)), per_face)
+    # k-th triangle of its face: (v0, v_{k+1}, v_{k+2})
+    k = np.arange(int(per_face.sum())) - np.repeat(np.cumsum(per_face) - per_face, per_face)
+    base = starts[face_of_tri]
+    return np.stack([indices[base], indices[base + k + 1], indices[base + k + 2]], axis=1)
+
+
+def triangle_areas(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    a, b, c = (vertices[triangles[:, i]] for i in range(3))
+    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+
+
+def _composition_errors(stage: Usd.Stage) -> list:
+    getter = getattr(stage, "GetCompositionErrors", None)
+    return list(getter()) if getter is not None else []
+
+
+def _first_line(value) -> str:
+    text = " ".join(str(value).split())
+    return text[:200]
+
+
+class _ErrorCollector:
+    """Collects Tf errors and warnings that USD reports while opening (unresolved layers, ...)."""
+
+    def __init__(self):
+        self.messages: list[str] = []
+        self._mark = None
+
+    def __enter__(self):
+        self._mark = Tf.Error.Mark()
+        self._mark.SetMark()
+        return self
+
+    def __exit__(self, *exc):
+        if self._mark is not None and not self._mark.IsClean():
+            self.messages.extend(e.commentary for e in self._mark.GetErrors())
+            self._mark.Clear()
+        return False
