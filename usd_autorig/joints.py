@@ -1,0 +1,252 @@
+"""Body map + limb chains -> template joints (Lopez & Poirel 2013, sec. 3, last step).
+
+Everything here is in the normalised frame (x left, y up, z forward, feet on y = 0, height 1).
+
+- Arms: the march starts inside the arm just outside the armpit, goes out to the hand tip and back
+  in to the armpit's cross-section; the first barycenter is the shoulder joint (Arm), and elbow and
+  wrist split the chain by the template's bone-length ratios (the paper's method).
+- Legs: horizontal fans from just under the crotch down to the sole; the hip joint (UpLeg) sits at
+  crotch height, the ankle where the slices start to reach forward into the foot (the instep), the
+  knee halfway between hip and ankle (thigh and shank are of equal length: Drillis & Contini
+  0.245 H and 0.246 H).
+- Torso, neck and head (the paper leaves them open): Hips between the hip joints; the neck is the
+  narrowest stretch of the silhouette between the shoulders and the head top, its bottom the Neck
+  joint (base of the neck) and its top the Head joint (base of the skull); Spine, Spine1 and Spine2
+  evenly between Hips and Neck along the torso's centre (the middle of its depth).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import template
+from .bodymap import SIDES, SIGN, BodyMap, central_runs
+from .errors import NotHumanoidError, RigFailure
+from .raycast import RayScene
+from .silhouette import Silhouette, row_runs
+from .slices import Chain, cast_slice, find_inside, march
+
+# March step, fraction of height: 120 slices over a T-pose arm span.
+STEP = 0.008
+# Widest gap between two parts of a limb the march steps over (a robot's knee), fraction of height.
+BRIDGE = 0.06
+# The foot starts where a leg slice reaches this much further (forward-back extent) than the shin.
+_FOOT_WIDENING = 1.35
+
+
+@dataclass(frozen=True)
+class Placement:
+    positions: np.ndarray  # (J, 3) normalised frame, template order
+    chains: dict  # "arm_left", "leg_right", ... -> Chain
+    landmarks: dict  # named 3D points (entry points, ...) for the debug images
+    notes: tuple[str, ...] = field(default=())
+
+
+def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap, where: str = "") -> Placement:
+    joints: dict[str, np.ndarray] = {}
+    chains: dict[str, Chain] = {}
+    landmarks: dict[str, np.ndarray] = {}
+    notes: list[str] = []
+    ratios_arm = template.ArmRatios()
+
+    for side in SIDES:
+        prefix = "Left" if side == "left" else "Right"
+        arm, entry = _arm_chain(scene, sil, bmap, side)
+        chains[f"arm_{side}"] = arm
+        landmarks[f"arm_entry_{side}"] = entry
+        length = arm.arc_length()[-1]
+        joints[f"{prefix}Arm"] = arm.points[0]
+        joints[f"{prefix}ForeArm"] = arm.at_length(ratios_arm.elbow * length)
+        joints[f"{prefix}Hand"] = arm.at_length(ratios_arm.wrist * length)
+        joints[f"{prefix}Hand_End"] = arm.points[-1]
+
+        leg, entry = _leg_chain(scene, sil, bmap, side)
+        chains[f"leg_{side}"] = leg
+        landmarks[f"leg_entry_{side}"] = entry
+        hip, knee, ankle, toe, toe_end = _leg_joints(leg, bmap.crotch[1])
+        joints[f"{prefix}UpLeg"] = hip
+        joints[f"{prefix}Leg"] = knee
+        joints[f"{prefix}Foot"] = ankle
+        joints[f"{prefix}ToeBase"] = toe
+        joints[f"{prefix}Toe_End"] = toe_end
+
+    hips = 0.5 * (joints["LeftUpLeg"] + joints["RightUpLeg"])
+    hips[2] = _torso_depth(scene, sil, hips[0], hips[1])
+    joints["Hips"] = hips
+
+    neck_y, head_y, neck_x, head_x = _neck_band(sil, bmap)
+    neck = np.array([neck_x, neck_y, _torso_depth(scene, sil, neck_x, neck_y)])
+    head = np.array([head_x, head_y, _torso_depth(scene, sil, head_x, head_y)])
+    joints["Neck"], joints["Head"] = neck, head
+    joints["HeadTop_End"] = np.array([head[0], bmap.top[1], head[2]])
+    for k, name in enumerate(("Spine", "Spine1", "Spine2"), start=1):
+        t = k / 4.0
+        x = (1 - t) * hips[0] + t * neck[0]
+        y = (1 - t) * hips[1] + t * neck[1]
+        joints[name] = np.array([x, y, sil.mid_depth(x, y)])
+    for side in SIDES:
+        prefix = "Left" if side == "left" else "Right"
+        arm = joints[f"{prefix}Arm"]
+        # The clavicle starts near the neck's base, a third of the way out to the shoulder joint.
+        shoulder = neck + 0.35 * (arm - neck)
+        shoulder[1] = arm[1] + 0.5 * (neck[1] - arm[1])
+        joints[f"{prefix}Shoulder"] = shoulder
+
+    positions = np.array([joints[name] for name in template.JOINT_NAMES])
+    if not np.isfinite(positions).all():
+        raise RigFailure(f"{where}: a joint came out undefined (internal error)")
+    return Placement(positions=positions, chains=chains, landmarks=landmarks, notes=tuple(notes))
+
+
+def _arm_chain(scene, sil, bmap, side):
+    """The paper's arm march: from an entry inside the arm, out to the tip, then back to the armpit."""
+    armpit, tip = bmap.armpit[side], bmap.hand[side]
+    out_dir = np.array([tip[0] - armpit[0], tip[1] - armpit[1], 0.0])
+    out_dir /= np.linalg.norm(out_dir)
+    # Entry: the middle of the arm; where that falls in a gap between parts, the nearest point
+    # along the arm whose fan is inside.
+    tries = []
+    for t in (0.5, 0.4, 0.6, 0.3, 0.7, 0.25, 0.8):
+        e2 = _across_center(sil, armpit + t * (tip - armpit), tip - armpit)
+        tries.append([e2[0], e2[1], sil.mid_depth(*e2)])
+    entry = find_inside(scene, np.array(tries), out_dir)
+    if entry is None:
+        raise NotHumanoidError(f"no inside point found in the {side} arm")
+    within = _within(sil)
+    outward = march(scene, entry, out_dir, STEP, within=within, bridge=BRIDGE)
+    if len(outward.points) < 3:
+        raise NotHumanoidError(f"the {side} arm could not be followed from its entry point ({outward.stop_reason})")
+    anchor = np.array([armpit[0], armpit[1], entry[2]])
+    inward = march(scene, entry, -out_dir, STEP, until=lambda p: (p - anchor) @ out_dir < 0, within=within, bridge=BRIDGE)
+    points = np.concatenate([inward.points[::-1], outward.points])
+    slices = tuple(inward.slices[::-1]) + tuple(outward.slices)
+    return Chain(points=points, slices=slices, stop_reason=outward.stop_reason), entry
+
+
+def _across_center(sil, point, along):
+    """Middle of the silhouette's cross-section through ``point`` perpendicular to ``along`` (2D)."""
+    along = np.asarray(along, float) / np.linalg.norm(along)
+    normal = np.array([-along[1], along[0]])
+    t = np.arange(-0.3, 0.3, 0.5 * sil.spacing)
+    samples = point + t[:, None] * normal
+    r = np.clip(sil.row(samples[:, 1]), 0, sil.shape[0] - 1)
+    c = np.clip(sil.col(samples[:, 0]), 0, sil.shape[1] - 1)
+    inside = sil.mask[r, c]
+    if not inside.any():
+        return np.asarray(point, float)
+    # The run of filled samples nearest to the point itself.
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(int), [0]])))
+    runs = edges.reshape(-1, 2)
+    mid = len(t) // 2
+    dist = np.where((runs[:, 0] <= mid) & (runs[:, 1] > mid), 0, np.minimum(abs(runs[:, 0] - mid), abs(runs[:, 1] - 1 - mid)))
+    a, b = runs[int(np.argmin(dist))]
+    return point + 0.5 * (t[a] + t[b - 1]) * normal
+
+
+def _leg_chain(scene, sil, bmap, side):
+    sign = SIGN[side]
+    crotch = bmap.crotch
+    row = int(sil.row(crotch[1] - 3 * sil.spacing))
+    runs = row_runs(sil.mask[row])
+    centers = sil.x0 + (runs.mean(axis=1) - 0.5) * sil.spacing
+    on_side = sign * (centers - crotch[0]) > 0
+    if not on_side.any():
+        raise NotHumanoidError(f"no {side} leg under the crotch")
+    x = float(centers[on_side][np.argmin(np.abs(centers[on_side] - crotch[0]))])
+    down_dir = np.array([0.0, -1.0, 0.0])
+    # Entry just under the crotch; on a character of parts that may be a gap between the torso
+    # piece and the thigh piece, so look further down for the first inside point.
+    ys = crotch[1] - np.arange(3, 40) * sil.spacing
+    tries = np.array([[_run_center(sil, x, y), y, sil.mid_depth(_run_center(sil, x, y), y)] for y in ys])
+    entry = find_inside(scene, tries, down_dir)
+    if entry is None:
+        raise NotHumanoidError(f"no inside point found in the {side} leg")
+    down = march(scene, entry, down_dir, STEP, follow=False, within=_within(sil), bridge=BRIDGE)
+    if len(down.points) < 4:
+        raise NotHumanoidError(f"the {side} leg could not be followed down from the crotch ({down.stop_reason})")
+    return down, entry
+
+
+def _within(sil):
+    def inside(point):
+        r, c = int(sil.row(point[1])), int(sil.col(point[0]))
+        return 0 <= r < sil.shape[0] and 0 <= c < sil.shape[1] and bool(sil.mask[r, c])
+
+    return inside
+
+
+def _run_center(sil, x, y) -> float:
+    """x of the middle of the silhouette run at height y that contains (or is nearest) x."""
+    r = int(np.clip(sil.row(y), 0, sil.shape[0] - 1))
+    runs = row_runs(sil.mask[r])
+    if len(runs) == 0:
+        return float(x)
+    c = (x - sil.x0) / sil.spacing
+    dist = np.where((runs[:, 0] <= c) & (runs[:, 1] > c), 0.0, np.minimum(abs(runs[:, 0] - c), abs(runs[:, 1] - 1 - c)))
+    a, b = runs[int(np.argmin(dist))]
+    return float(sil.x0 + 0.5 * (a + b - 1) * sil.spacing)
+
+
+def _leg_joints(leg: Chain, crotch_y: float):
+    pts = leg.points
+    sole = float(pts[-1, 1])
+    top = pts[0]
+    hip = np.array([top[0], crotch_y, top[2]])
+    span = crotch_y - sole
+    depth = np.array([s.extent[2] for s in leg.slices])
+    y = pts[:, 1]
+    shin = (y > sole + 0.3 * span) & (y < sole + 0.6 * span)
+    ref = np.median(depth[shin]) if shin.any() else np.median(depth)
+    foot = depth > _FOOT_WIDENING * ref
+    # The foot is the block of widened slices at the bottom of the chain.
+    k = len(pts) - 1
+    while k > 0 and foot[k - 1] and y[k - 1] < sole + 0.4 * span:
+        k -= 1
+    ankle_y = float(y[k]) if foot[-1] else sole + (template.ANKLE_HEIGHT / 0.53) * span
+    ankle_y = float(np.clip(ankle_y, sole + 0.03 * span, sole + 0.3 * span))
+    ankle = _chain_at_height(pts, ankle_y)
+    knee = _chain_at_height(pts, ankle_y + 0.5 * (crotch_y - ankle_y))
+    sole_slice = leg.slices[-1]
+    z_front, z_back = sole_slice.polygon[:, 2].max(), sole_slice.polygon[:, 2].min()
+    toe_y = sole + 0.3 * (ankle_y - sole)
+    toe = np.array([sole_slice.barycenter[0], toe_y, z_back + 0.72 * (z_front - z_back)])
+    toe_end = np.array([toe[0], toe_y, z_front])
+    return hip, knee, ankle, toe, toe_end
+
+
+def _chain_at_height(points: np.ndarray, y: float) -> np.ndarray:
+    order = np.argsort(points[:, 1])
+    ys = points[order, 1]
+    return np.array([np.interp(y, ys, points[order, k]) for k in range(3)])
+
+
+def _torso_depth(scene, sil, x, y) -> float:
+    """Depth of the body's centre at (x, y): the barycenter of a horizontal fan, else mid-depth."""
+    z0 = sil.mid_depth(x, y)
+    sl = cast_slice(scene, np.array([x, y, z0]), np.array([0.0, 1.0, 0.0]), max_distance=0.25)
+    if sl.hit_share < 0.85:
+        return z0
+    return float(sl.barycenter[2])
+
+
+def _neck_band(sil: Silhouette, bmap: BodyMap):
+    runs = central_runs(sil, bmap.center_x)
+    widths = runs[:, 1] - runs[:, 0]
+    ys = sil.y0 + np.arange(sil.shape[0]) * sil.spacing
+    low = max(bmap.armpit["left"][1], bmap.armpit["right"][1]) + 2 * sil.spacing
+    high = low + 0.6 * (bmap.top[1] - low)
+    band = np.flatnonzero((ys >= low) & (ys <= high) & np.isfinite(widths))
+    if len(band) == 0:
+        raise NotHumanoidError("no head above the shoulders")
+    i_min = band[int(np.argmin(widths[band]))]
+    w_min = widths[i_min]
+    narrow = widths <= w_min + max(2 * sil.spacing, 0.12 * w_min)
+    lo = hi = i_min
+    while lo - 1 >= band[0] and narrow[lo - 1]:
+        lo -= 1
+    while hi + 1 <= band[-1] and narrow[hi + 1]:
+        hi += 1
+    centers = runs.mean(axis=1)
+    return float(ys[lo]), float(ys[hi]), float(centers[lo]), float(centers[hi])

@@ -1,0 +1,89 @@
+"""The stages in order: stage -> world mesh -> frame -> silhouette -> body map -> slices and joints
+-> skin weights (-> USD layer, in ``rig_file``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pxr import Usd
+
+from . import bodymap, frame, joints, read, silhouette, skeleton
+from .errors import AutoRigError, RigFailure
+from .raycast import RayScene
+
+
+@dataclass(frozen=True)
+class RigOptions:
+    time: float | None = None  # time code to read the meshes at (default time when None)
+    up: str | None = None  # override the stage's upAxis: "+Z", "Y", "0,0,1"
+    forward: str | None = None  # override the detected facing
+    prim: str | None = None  # rig only the meshes under this prim
+    debug_dir: str | None = None  # write what each stage saw as PNG images
+    weights: bool = True  # compute skin weights (the joints alone are enough for scoring)
+
+
+@dataclass(frozen=True)
+class Rig:
+    character: read.CharacterMesh
+    frame: frame.Frame
+    skeleton: skeleton.Skeleton  # world-space joints
+    weights: object | None  # weights.SkinWeights over character.vertices
+    diagnostics: dict = field(default_factory=dict)
+
+
+def rig(stage: Usd.Stage, options: RigOptions | None = None) -> Rig:
+    """Rig the humanoid on ``stage``: read, normalise, raycast, place joints, weight."""
+    options = options or RigOptions()
+    character = read.read_character(stage, root=options.prim, time=options.time)
+    where = character.source
+    try:
+        return _rig_character(character, options, where)
+    except AutoRigError:
+        raise
+    except Exception as exc:  # a bug of ours, not a bad input: say so in one line
+        raise RigFailure(f"{where}: rigging failed on an input that looked riggable (internal error: {type(exc).__name__}: {exc})") from exc
+
+
+def _rig_character(character: read.CharacterMesh, options: RigOptions, where: str) -> Rig:
+    shaping = character.faces[character.shaping_faces]
+    up = frame.parse_axis(options.up, "up")
+    fwd = frame.parse_axis(options.forward, "forward")
+    fr = frame.detect_frame(character.vertices, shaping, character.up_axis, up=up, forward=fwd, where=where)
+    local = fr.to_local(character.vertices)
+    used = np.unique(shaping)
+    lo, hi = local[used].min(axis=0), local[used].max(axis=0)
+    scene = RayScene(local, shaping)
+    sil = silhouette.frontal_silhouette(scene, lo, hi)
+    bmap = placement = None
+    try:
+        try:
+            bmap = bodymap.body_map(sil, where)
+        except AutoRigError as exc:
+            raise type(exc)(f"{where}: not a humanoid: {exc}") from None
+        try:
+            placement = joints.place_joints(scene, sil, bmap, where)
+        except AutoRigError as exc:
+            raise type(exc)(f"{where}: {exc}") from None
+    finally:
+        if options.debug_dir:
+            from . import preview
+
+            # Also on failure: the pictures of the stages that ran show why it failed.
+            preview.debug_images(options.debug_dir, sil, bmap, placement, local, shaping)
+    world = fr.to_world(placement.positions)
+    skel = skeleton.build(world, fr.forward, fr.up)
+    skin = None
+    if options.weights:
+        from . import weights
+
+        local_skel = placement.positions
+        skin = weights.compute_weights(local, character.faces, local_skel, skel.parents, skel.names, scene=scene)
+    diagnostics = {
+        "frame": fr.describe(),
+        "height": fr.height,
+        "crotch_height": float(bmap.crotch[1]),
+        "armpit_height": {s: float(bmap.armpit[s][1]) for s in bodymap.SIDES},
+        "chains": {k: f"{len(c.points)} slices, stopped: {c.stop_reason}" for k, c in placement.chains.items()},
+    }
+    return Rig(character=character, frame=fr, skeleton=skel, weights=skin, diagnostics=diagnostics)

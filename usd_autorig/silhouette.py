@@ -1,0 +1,101 @@
+"""The frontal raycast grid: the character's silhouette (Lopez & Poirel 2013, sec. 2, fig. 1a).
+
+A regular grid of parallel rays is cast along -forward from in front of the character and along
++forward from behind it, in the normalised frame (x left, y up, z forward, height 1).  The hits
+give a binary silhouette on a regular lattice -- the paper's "2D point cloud with a regular spacing"
+-- and, per pixel, the front and back depth of the body, whose middle places the entry points of the
+3D stage at the right depth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from .raycast import RayScene
+
+# Rows over the character's height.  At 256 a forearm of 3 % of height is 7-8 pixels wide, enough to
+# find its edges; the grid's whole cost is two batched casts of ~100k rays.
+DEFAULT_ROWS = 256
+# A surface thinner than this (fraction of height) seen along the rays is a sheet -- a cape, a
+# single-sided skirt panel, a hair card -- not a body part.  The shared characters' capes measure
+# under 0.1 %, their thinnest limbs (a skeleton's bones) over 1 %.
+SHEET_THICKNESS = 0.006
+
+
+@dataclass(frozen=True)
+class Silhouette:
+    mask: np.ndarray  # (H, W) bool, row 0 at the bottom (y = y0)
+    front: np.ndarray  # (H, W) z of the first hit from the front (nan where empty)
+    back: np.ndarray  # (H, W) z of the first hit from behind (nan where empty)
+    x0: float  # x of column 0
+    y0: float  # y of row 0
+    spacing: float
+
+    @property
+    def shape(self):
+        return self.mask.shape
+
+    def xy(self, rows, cols) -> np.ndarray:
+        """Normalised-frame x, y of pixel centres."""
+        return np.stack([self.x0 + np.asarray(cols) * self.spacing, self.y0 + np.asarray(rows) * self.spacing], axis=-1)
+
+    def col(self, x) -> np.ndarray:
+        return np.rint((np.asarray(x) - self.x0) / self.spacing).astype(int)
+
+    def row(self, y) -> np.ndarray:
+        return np.rint((np.asarray(y) - self.y0) / self.spacing).astype(int)
+
+    def mid_depth(self, x: float, y: float) -> float:
+        """Middle of the body's depth at (x, y): nearest filled pixel's (front + back) / 2."""
+        r, c = int(np.clip(self.row(y), 0, self.shape[0] - 1)), int(np.clip(self.col(x), 0, self.shape[1] - 1))
+        if not self.mask[r, c]:
+            rr, cc = np.nonzero(self.mask)
+            k = np.argmin((rr - r) ** 2 + (cc - c) ** 2)
+            r, c = rr[k], cc[k]
+        return float(0.5 * (self.front[r, c] + self.back[r, c]))
+
+
+def frontal_silhouette(scene: RayScene, bounds_min: np.ndarray, bounds_max: np.ndarray, rows: int = DEFAULT_ROWS) -> Silhouette:
+    """Cast the frontal grid over the normalised bounds and keep the body's largest 8-connected blob."""
+    spacing = (bounds_max[1] - bounds_min[1]) / rows
+    pad = 2 * spacing
+    x0, y0 = bounds_min[0] - pad, bounds_min[1] - pad
+    width = int(np.ceil((bounds_max[0] - bounds_min[0] + 2 * pad) / spacing)) + 1
+    height = int(np.ceil((bounds_max[1] - bounds_min[1] + 2 * pad) / spacing)) + 1
+    rr, cc = np.mgrid[0:height, 0:width]
+    x = x0 + cc.ravel() * spacing
+    y = y0 + rr.ravel() * spacing
+    z_front = bounds_max[2] + 1.0
+    z_back = bounds_min[2] - 1.0
+    n = len(x)
+    origins = np.concatenate([
+        np.stack([x, y, np.full(n, z_front)], axis=1),
+        np.stack([x, y, np.full(n, z_back)], axis=1),
+    ])
+    directions = np.concatenate([np.tile([0.0, 0.0, -1.0], (n, 1)), np.tile([0.0, 0.0, 1.0], (n, 1))])
+    hits = scene.first_hits(origins, directions)
+    front_t, back_t = hits.distance[:n], hits.distance[n:]
+    front = np.where(np.isfinite(front_t), z_front - front_t, np.nan).reshape(height, width)
+    back = np.where(np.isfinite(back_t), z_back + back_t, np.nan).reshape(height, width)
+    mask = np.isfinite(front)
+    # Sheets hanging behind the body (capes) fill the gaps between legs and arms in a plain
+    # silhouette.  Only sheet regions at least 5 pixels across are dropped: the grazing rim of
+    # every round limb is thin too, one or two pixels wide, and stays.
+    thin = mask & ((front - back) < SHEET_THICKNESS)
+    sheets = ndimage.binary_opening(thin, structure=np.ones((5, 5)))
+    mask &= ~sheets
+    labels, count = ndimage.label(mask, structure=np.ones((3, 3)))
+    if count > 1:
+        sizes = ndimage.sum(mask, labels, index=np.arange(1, count + 1))
+        mask = labels == (1 + int(np.argmax(sizes)))
+    return Silhouette(mask=mask, front=front, back=back, x0=float(x0), y0=float(y0), spacing=float(spacing))
+
+
+def row_runs(mask_row: np.ndarray) -> np.ndarray:
+    """(k, 2) [start, stop) column ranges of the filled runs of one row."""
+    padded = np.concatenate([[False], mask_row, [False]]).astype(np.int8)
+    edges = np.flatnonzero(np.diff(padded))
+    return edges.reshape(-1, 2)

@@ -1,0 +1,264 @@
+"""Skin weights by bone heat: Baran & Popovic (2007), "Automatic Rigging and Animation of 3D
+Characters", SIGGRAPH, section 4 (and Pinocchio's ``attachment.cpp``).
+
+Each bone owner j gets the weight field w_j that solves the heat equilibrium
+
+    (-L + H) w_j = H p_j
+
+on the surface: L is the cotangent Laplace-Beltrami operator (Meyer et al. 2003), H is diagonal with
+H_ii = c / d_i^2 for d_i the distance from vertex i to the nearest bone that it *sees* (the segment to
+the bone is not blocked by the mesh), and p_j,i is 1 when that bone belongs to j (split evenly when
+several bones are equally near).  Multiplying by the lumped mass matrix M (L = M^-1 K) makes the system
+symmetric, (K + M H) w_j = M H p_j, one sparse factorisation shared by all owners.  The weights are a
+partition of unity because sum_j p_j = 1 and K 1 = 0.
+
+Everything works in the normalised character frame (height 1), so the epsilons below are fractions of
+the character's height.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.sparse.linalg import splu
+from scipy.spatial import cKDTree
+
+from .raycast import RayScene
+
+# Points closer than this are one vertex for the solve (UV and normal seams split vertices; the heat
+# must still flow across them).
+WELD_DISTANCE = 1e-7
+# Rays start this far along their direction and ignore hits this close to the vertex, so a vertex does
+# not occlude itself on its own (float32 in Embree) triangles.
+RAY_OFFSET = 1e-4
+# Bones this close to the nearest share the vertex (Pinocchio's factor: two equally near bones both
+# heat it instead of an arbitrary one winning).
+SHARED_FACTOR = 1.0001
+# The paper's c for a vertex that sees its bone.  A vertex that sees none of its candidate bones keeps
+# its nearest bone with a weaker c: Pinocchio uses 0 there (pure diffusion from the neighbours), which
+# leaves the system singular on a component no vertex of which sees a bone; 0.1 lets the neighbours
+# decide while keeping H > 0 everywhere, so the matrix stays positive definite.
+C_VISIBLE = 1.0
+C_HIDDEN = 0.1
+# A connected component in which fewer than this fraction of vertices see a bone is a layer outside
+# another surface (clothing over skin, hair, a helmet, an eye behind a lid): every ray from it is
+# blocked by the skin beneath, so visibility says nothing and the component is heated as if it saw its
+# nearest bones (c = C_VISIBLE), instead of being left to diffusion alone.
+LAYER_VISIBLE_FRACTION = 0.1
+# Bones tested for visibility per vertex (nearest first).  Ties at a joint (Spine2 is the end of
+# Spine1's bone and the start of three of its own) are at most four bones on the template.
+CANDIDATE_BONES = 4
+# Floor on d: a vertex on a bone would otherwise get an infinite H.
+MIN_BONE_DISTANCE = 1e-4
+# Cotangents are clamped to [0, COT_MAX]: negative ones (obtuse angles) would break the M-matrix
+# property (weights could go negative or above 1), huge ones (slivers) ruin the conditioning.
+COT_MAX = 1e3
+# Triangles with less area than this (after welding) are degenerate and left out of the Laplacian.
+MIN_TRIANGLE_AREA = 1e-14
+# A weight below this fraction of its row is dropped before renormalising.
+MIN_WEIGHT = 1e-3
+# Vertices per chunk of the vertex-to-bone distance computation (bounds memory at ~1M vertices).
+_CHUNK = 1 << 15
+
+
+@dataclass(frozen=True)
+class SkinWeights:
+    indices: np.ndarray  # (N, K) int32 joint indices, rows sorted by weight descending
+    weights: np.ndarray  # (N, K) float32, rows sum to 1 (zero-padded), K = max_influences
+
+
+def bone_segments(positions, parents, names=None):
+    """Bones as Pinocchio sees them: one segment from each joint to each of its children, owned by the
+    parent (LeftForeArm -> LeftHand belongs to LeftForeArm).  Leaves (the ``*_End`` joints) own none.
+
+    Returns ``(starts (B, 3), ends (B, 3), owner (B,) int64 joint index)``, ordered by child joint.
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    parents = np.asarray(parents, dtype=np.int64)
+    if positions.ndim != 2 or positions.shape[1] != 3 or len(positions) != len(parents):
+        raise ValueError(f"positions {positions.shape} do not match {len(parents)} parents")
+    if names is not None and len(names) != len(parents):
+        raise ValueError(f"{len(names)} names for {len(parents)} joints")
+    child = np.flatnonzero(parents >= 0)
+    owner = parents[child]
+    return positions[owner].copy(), positions[child].copy(), owner
+
+
+def compute_weights(vertices, faces, positions, parents, names=None, scene: RayScene | None = None,
+                    max_influences: int = 4) -> SkinWeights:
+    """Bone-heat skin weights (Baran & Popovic 2007) for every vertex, top ``max_influences`` joints.
+
+    ``vertices`` are all bound points (N, 3) and ``faces`` (M, 3) their triangles, in the normalised
+    frame; ``scene`` is the shaping geometry used for the visibility test (None: every bone visible).
+    Duplicate points are welded for the solve; points in no (non-degenerate) triangle take their
+    nearest bone directly.  Every row sums to 1.
+    """
+    vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if not np.isfinite(vertices).all():
+        raise ValueError("vertices are not finite")
+    if len(faces) and (faces.min() < 0 or faces.max() >= len(vertices)):
+        raise ValueError("face indices out of range")
+    if max_influences < 1:
+        raise ValueError("max_influences must be at least 1")
+    starts, ends, owner = bone_segments(positions, parents, names)
+    if len(owner) == 0:
+        raise ValueError("the skeleton has no bones")
+    owners, owner_col = np.unique(owner, return_inverse=True)  # the joints that get weight
+    n = len(vertices)
+    if n == 0:
+        return SkinWeights(np.zeros((0, max_influences), np.int32), np.zeros((0, max_influences), np.float32))
+
+    weld, points = _weld(vertices)
+    tri = weld[faces]
+    tri = tri[_non_degenerate(points, tri)]
+
+    seg, seg_dist, visible = _nearest_bones(points, starts, ends, scene)
+    seen = visible.any(axis=1)
+
+    active = np.zeros(len(points), dtype=bool)
+    active[tri.ravel()] = True
+    c = np.where(seen, C_VISIBLE, C_HIDDEN)
+    if len(tri):
+        label = _components(len(points), tri)
+        counts = np.bincount(label[active], minlength=label.max() + 1)
+        seeing = np.bincount(label[active], weights=seen[active], minlength=len(counts))
+        layer = seeing < LAYER_VISIBLE_FRACTION * np.maximum(counts, 1)
+        c = np.where(active & layer[label], C_VISIBLE, c)
+
+    # The bones a vertex is heated by: the nearest it sees and those within SHARED_FACTOR of it; a
+    # vertex that sees none is heated by its nearest bones regardless of visibility.
+    use = np.where(seen[:, None], visible, True)
+    ref = np.where(use, seg_dist, np.inf).min(axis=1)
+    shared = use & (seg_dist <= ref[:, None] * SHARED_FACTOR + 1e-12)
+    rows = np.broadcast_to(np.arange(len(points))[:, None], shared.shape)[shared]
+    share = 1.0 / shared.sum(axis=1)
+    p = sp.csr_matrix(
+        (share[rows], (rows, owner_col[seg[shared]])), shape=(len(points), len(owners))
+    )  # duplicates (two bones of one owner) are summed
+    heat = c / np.maximum(ref, MIN_BONE_DISTANCE) ** 2
+
+    w = p.toarray()
+    if len(tri):
+        w[active] = _solve_heat(points, tri, active, heat, p)
+
+    cols, weights = _top_influences(w, p, max_influences)
+    # Padding slots (weight 0) point at joint 0 rather than at whatever joint was dropped there.
+    indices = np.where(weights > 0, owners[cols], 0).astype(np.int32)
+    return SkinWeights(indices[weld], weights[weld])
+
+
+def _weld(vertices):
+    """(map original -> welded index, welded positions): points within WELD_DISTANCE are one."""
+    n = len(vertices)
+    pairs = cKDTree(vertices).query_pairs(WELD_DISTANCE, output_type="ndarray")
+    if len(pairs) == 0:
+        return np.arange(n), vertices
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    _, first, weld = np.unique(label, return_index=True, return_inverse=True)
+    return weld.ravel(), vertices[first]
+
+
+def _non_degenerate(points, tri):
+    distinct = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])
+    a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    return distinct & (area >= MIN_TRIANGLE_AREA)
+
+
+def _components(n, tri):
+    edges = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]]])
+    graph = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)[1]
+
+
+def _nearest_bones(points, starts, ends, scene):
+    """The CANDIDATE_BONES nearest bones of each point, nearest first: (bone (n, k), distance (n, k),
+    visible (n, k)).  Visibility is one batched Embree call per chunk over all (point, bone) pairs."""
+    k = min(CANDIDATE_BONES, len(starts))
+    axis = ends - starts
+    len2 = np.einsum("bk,bk->b", axis, axis)
+    inv_len2 = np.where(len2 > 0, 1.0 / np.where(len2 > 0, len2, 1.0), 0.0)  # a zero-length bone is a point
+    seg = np.empty((len(points), k), dtype=np.int64)
+    dist = np.empty((len(points), k))
+    visible = np.ones((len(points), k), dtype=bool)
+    for lo in range(0, len(points), _CHUNK):
+        v = points[lo:lo + _CHUNK]
+        rel = v[:, None, :] - starts[None]
+        t = np.clip(np.einsum("nbk,bk->nb", rel, axis) * inv_len2, 0.0, 1.0)
+        closest = starts[None] + t[..., None] * axis[None]
+        d = np.linalg.norm(closest - v[:, None, :], axis=2)
+        near = np.argpartition(d, k - 1, axis=1)[:, :k] if k < d.shape[1] else np.argsort(d, axis=1)
+        near = np.take_along_axis(near, np.argsort(np.take_along_axis(d, near, 1), axis=1), 1)
+        seg[lo:lo + len(v)] = near
+        dist[lo:lo + len(v)] = np.take_along_axis(d, near, 1)
+        if scene is None:
+            continue
+        target = np.take_along_axis(closest, near[..., None], 1)  # (n, k, 3)
+        length = dist[lo:lo + len(v)]
+        cast = length > 2 * RAY_OFFSET  # a point on its bone sees it
+        if not cast.any():
+            continue
+        origin = np.broadcast_to(v[:, None, :], target.shape)[cast]
+        unit = (target[cast] - origin) / length[cast][:, None]
+        hits = scene.first_hits(origin + unit * RAY_OFFSET, unit, length[cast] - RAY_OFFSET)
+        block = np.zeros(cast.shape, dtype=bool)
+        block[cast] = hits.hit
+        visible[lo:lo + len(v)] = ~block
+    return seg, dist, visible
+
+
+def _solve_heat(points, tri, active, heat, p):
+    """Solve (K + M H) W = M H P on the active vertices for every owner column at once."""
+    idx = np.flatnonzero(active)
+    local = np.full(len(points), -1, dtype=np.int64)
+    local[idx] = np.arange(len(idx))
+    t = local[tri]
+    corner = points[idx][t]  # (m, 3 corners, 3)
+    # Angle at corner i is opposite edge (i+1, i+2); cot = dot / |cross| (|cross| = 2 area).
+    e1 = np.roll(corner, -1, axis=1) - corner
+    e2 = np.roll(corner, -2, axis=1) - corner
+    cross = np.linalg.norm(np.cross(e1, e2), axis=2)
+    cot = np.clip(np.einsum("mik,mik->mi", e1, e2) / cross, 0.0, COT_MAX)
+    i, j = np.roll(t, -1, axis=1).ravel(), np.roll(t, -2, axis=1).ravel()
+    half = 0.5 * cot.ravel()
+    m = len(idx)
+    w = sp.coo_matrix((np.concatenate([half, half]), (np.concatenate([i, j]), np.concatenate([j, i]))),
+                      shape=(m, m)).tocsr()
+    stiffness = sp.diags(np.asarray(w.sum(axis=1)).ravel()) - w
+    # Lumped (barycentric) mass: a third of each incident triangle's area.
+    mass = np.bincount(t.ravel(), weights=np.repeat(cross[:, 0] / 6.0, 3), minlength=m)
+    mh = mass * heat[idx]
+    system = (stiffness + sp.diags(mh)).tocsc()
+    rhs = p[idx].multiply(mh[:, None]).toarray()
+    # The matrix is symmetric positive definite; a symmetric fill-reducing ordering keeps the LU
+    # factors close to a Cholesky factor's size.
+    solution = splu(system, permc_spec="MMD_AT_PLUS_A").solve(rhs)
+    return np.clip(solution, 0.0, None)
+
+
+def _top_influences(w, p, k):
+    """Keep the k largest weights per row, drop those under MIN_WEIGHT of the row, renormalise, sort
+    descending; returns (owner column indices (n, k), weights (n, k) float32)."""
+    total = w.sum(axis=1)
+    bad = ~(np.isfinite(total) & (total > 0))
+    if bad.any():  # never leave a vertex unweighted (UsdSkel would send it to the origin)
+        w[bad] = p[np.flatnonzero(bad)].toarray()
+        total[bad] = 1.0
+    w = w / total[:, None]
+    kk = min(k, w.shape[1])
+    top = np.argpartition(-w, kk - 1, axis=1)[:, :kk] if kk < w.shape[1] else np.tile(np.arange(kk), (len(w), 1))
+    val = np.take_along_axis(w, top, 1)
+    order = np.argsort(-val, axis=1, kind="stable")
+    top, val = np.take_along_axis(top, order, 1), np.take_along_axis(val, order, 1)
+    val = val / val.sum(axis=1, keepdims=True)
+    val[val < MIN_WEIGHT] = 0.0
+    val = val / val.sum(axis=1, keepdims=True)
+    indices = np.zeros((len(w), k), dtype=np.int64)
+    weights = np.zeros((len(w), k))
+    indices[:, :kk], weights[:, :kk] = top, val
+    return indices, weights.astype(np.float32)
