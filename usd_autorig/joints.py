@@ -122,7 +122,23 @@ def _arm_chain(scene, sil, bmap, side):
     inward = march(scene, entry, -out_dir, STEP, until=lambda p: (p - anchor) @ out_dir < 0, within=within, bridge=BRIDGE)
     points = np.concatenate([inward.points[::-1], outward.points])
     slices = tuple(inward.slices[::-1]) + tuple(outward.slices)
+    # Where a march stopped short (a shoulder pad, a glove cuff widens the slice), the arm still
+    # runs from the armpit's cross-section to the hand tip, as the silhouette shows: extend the
+    # chain straight to both.
+    tip3 = np.array([tip[0], tip[1], points[-1][2]])
+    points = _extend(points, anchor, out_dir, at_start=True, min_gap=2 * STEP)
+    points = _extend(points, tip3, out_dir, at_start=False, min_gap=2 * STEP)
     return Chain(points=points, slices=slices, stop_reason=outward.stop_reason), entry
+
+
+def _extend(points, target, direction, at_start, min_gap):
+    """Prolong a chain along ``direction`` to the plane through ``target`` across it."""
+    end = points[0] if at_start else points[-1]
+    gap = (target - end) @ direction
+    if (at_start and gap < -min_gap) or (not at_start and gap > min_gap):
+        extra = end + gap * direction
+        return np.vstack([extra, points]) if at_start else np.vstack([points, extra])
+    return points
 
 
 def _across_center(sil, point, along):
@@ -154,7 +170,9 @@ def _leg_chain(scene, sil, bmap, side):
     on_side = sign * (centers - crotch[0]) > 0
     if not on_side.any():
         raise NotHumanoidError(f"no {side} leg under the crotch")
-    x = float(centers[on_side][np.argmin(np.abs(centers[on_side] - crotch[0]))])
+    # The widest run on the side is the thigh (a codpiece or a tassel between the legs is narrower).
+    widths = runs[:, 1] - runs[:, 0]
+    x = float(centers[on_side][np.argmax(widths[on_side])])
     down_dir = np.array([0.0, -1.0, 0.0])
     # Entry just under the crotch; on a character of parts that may be a gap between the torso
     # piece and the thigh piece, so look further down for the first inside point.
@@ -166,6 +184,12 @@ def _leg_chain(scene, sil, bmap, side):
     down = march(scene, entry, down_dir, STEP, follow=False, within=_within(sil), bridge=BRIDGE)
     if len(down.points) < 4:
         raise NotHumanoidError(f"the {side} leg could not be followed down from the crotch ({down.stop_reason})")
+    sole = np.array([down.points[-1][0], bmap.foot[side][1], down.points[-1][2]])
+    points = _extend(down.points, sole, down_dir, at_start=False, min_gap=2 * STEP)
+    if len(points) > len(down.points):
+        # Keep one slice per point: the sole's is the last one that was cast.
+        slices = down.slices + (down.slices[-1],)
+        down = Chain(points=points, slices=slices, stop_reason=down.stop_reason + "; extended to the sole")
     return down, entry
 
 

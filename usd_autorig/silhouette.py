@@ -23,6 +23,8 @@ DEFAULT_ROWS = 256
 # single-sided skirt panel, a hair card -- not a body part.  The shared characters' capes measure
 # under 0.1 %, their thinnest limbs (a skeleton's bones) over 1 %.
 SHEET_THICKNESS = 0.006
+# Blobs of the silhouette closer than this many pixels (~2 % of height) belong to one body.
+_JOIN_PIXELS = 6
 
 
 @dataclass(frozen=True)
@@ -87,11 +89,65 @@ def frontal_silhouette(scene: RayScene, bounds_min: np.ndarray, bounds_max: np.n
     thin = mask & ((front - back) < SHEET_THICKNESS)
     sheets = ndimage.binary_opening(thin, structure=np.ones((5, 5)))
     mask &= ~sheets
-    labels, count = ndimage.label(mask, structure=np.ones((3, 3)))
+    # The body is the largest blob together with every blob within a few pixels of it: parts built
+    # separately (a skeleton's bones, a robot's plates) leave small gaps in the silhouette; a prop
+    # floating farther away is dropped.
+    near = ndimage.binary_dilation(mask, iterations=_JOIN_PIXELS)
+    labels, count = ndimage.label(near, structure=np.ones((3, 3)))
     if count > 1:
         sizes = ndimage.sum(mask, labels, index=np.arange(1, count + 1))
-        mask = labels == (1 + int(np.argmax(sizes)))
+        mask &= labels == (1 + int(np.argmax(sizes)))
+    mask = bridge_blobs(mask)
+    mask = open_enclosed_gaps(mask)
     return Silhouette(mask=mask, front=front, back=back, x0=float(x0), y0=float(y0), spacing=float(spacing))
+
+
+def bridge_blobs(mask: np.ndarray) -> np.ndarray:
+    """Join every blob to the largest one by a 3-pixel bridge across the narrowest gap.
+
+    The outline is walked as one closed path, so an arm whose pieces float a few pixels apart
+    must be one shape with the torso; the bridge adds as little as possible to the silhouette.
+    """
+    mask = mask.copy()
+    for _ in range(64):  # one bridge per separate blob; characters have a handful
+        labels, count = ndimage.label(mask, structure=np.ones((3, 3)))
+        if count <= 1:
+            return mask
+        sizes = ndimage.sum(mask, labels, index=np.arange(1, count + 1))
+        main = labels == (1 + int(np.argmax(sizes)))
+        dist, (ri, ci) = ndimage.distance_transform_edt(~main, return_indices=True)
+        others = mask & ~main
+        rr, cc = np.nonzero(others)
+        k = int(np.argmin(dist[rr, cc]))
+        r0, c0, r1, c1 = rr[k], cc[k], ri[rr[k], cc[k]], ci[rr[k], cc[k]]
+        n = int(max(abs(r1 - r0), abs(c1 - c0))) + 1
+        lr = np.rint(np.linspace(r0, r1, n)).astype(int)
+        lc = np.rint(np.linspace(c0, c1, n)).astype(int)
+        line = np.zeros_like(mask)
+        line[lr, lc] = True
+        mask |= ndimage.binary_dilation(line, iterations=1)
+    return mask
+
+
+def open_enclosed_gaps(mask: np.ndarray, min_pixels: int = 30) -> np.ndarray:
+    """Turn an enclosed gap (legs touching at the feet, a hand resting on the hip) into an open one.
+
+    The outline walk only sees gaps that reach the outside.  A hole in the silhouette is cut open
+    downward from its lowest pixel, through the contact, to the first empty pixel below.
+    """
+    holes = ndimage.binary_fill_holes(mask) & ~mask
+    labels, count = ndimage.label(holes)
+    mask = mask.copy()
+    for label in range(1, count + 1):  # the few holes of one silhouette
+        rr, cc = np.nonzero(labels == label)
+        if len(rr) < min_pixels:
+            continue
+        r = rr.min()
+        c = int(np.rint(np.median(cc[rr == r])))
+        below = mask[:r, c][::-1]
+        depth = int(np.argmin(below)) if not below.all() else len(below)
+        mask[r - depth : r, max(c - 1, 0) : c + 1] = False
+    return mask
 
 
 def row_runs(mask_row: np.ndarray) -> np.ndarray:

@@ -12,6 +12,15 @@ several bones are equally near).  Multiplying by the lumped mass matrix M (L = M
 symmetric, (K + M H) w_j = M H p_j, one sparse factorisation shared by all owners.  The weights are a
 partition of unity because sum_j p_j = 1 and K 1 = 0.
 
+Visibility.  The paper tests that the segment from a vertex to its bone lies inside the character;
+Pinocchio checks that the mesh does not block it and that the bone lies behind the vertex's surface
+(``vectorInCone``).  Characters here are many separate, overlapping parts (legs sunk into the torso,
+clothes over skin), so "any hit blocks" would hide most of an overlap from every bone.  A ray is
+therefore taken to stay inside the character when it starts into the vertex's own surface (the bone is
+behind it) and its first hit, if any, *enters* another surface rather than leaving one: leaving a
+surface is what a ray does when it crosses open air to another limb.  Normals are oriented outward per
+connected component (by the sign of its volume), so inside-out parts do not invert the test.
+
 Everything works in the normalised character frame (height 1), so the epsilons below are fractions of
 the character's height.
 """
@@ -37,16 +46,16 @@ RAY_OFFSET = 1e-4
 # Bones this close to the nearest share the vertex (Pinocchio's factor: two equally near bones both
 # heat it instead of an arbitrary one winning).
 SHARED_FACTOR = 1.0001
-# The paper's c for a vertex that sees its bone.  A vertex that sees none of its candidate bones keeps
-# its nearest bone with a weaker c: Pinocchio uses 0 there (pure diffusion from the neighbours), which
-# leaves the system singular on a component no vertex of which sees a bone; 0.1 lets the neighbours
-# decide while keeping H > 0 everywhere, so the matrix stays positive definite.
+# The paper's c for a vertex that sees its bone.  A vertex that sees none of its candidate bones gets
+# no heat (c = 0), as in Pinocchio: its weights come from its neighbours by diffusion alone.  Heating it
+# by its nearest bone instead would leak exactly the wrong limb into it (a torso side hidden behind the
+# arm that hangs beside it is nearest the arm's bones).
 C_VISIBLE = 1.0
-C_HIDDEN = 0.1
-# A connected component in which fewer than this fraction of vertices see a bone is a layer outside
-# another surface (clothing over skin, hair, a helmet, an eye behind a lid): every ray from it is
-# blocked by the skin beneath, so visibility says nothing and the component is heated as if it saw its
-# nearest bones (c = C_VISIBLE), instead of being left to diffusion alone.
+C_HIDDEN = 0.0
+# A connected component in which fewer than this fraction of vertices see a bone gets no help from
+# visibility (a layer whose rays all leave through the surface beneath, an inside-out open sheet): it is
+# heated by its nearest bones as if it saw them (c = C_VISIBLE).  This also keeps H > 0 somewhere in
+# every component, so the system is positive definite.
 LAYER_VISIBLE_FRACTION = 0.1
 # Bones tested for visibility per vertex (nearest first).  Ties at a joint (Spine2 is the end of
 # Spine1's bone and the start of three of its own) are at most four bones on the template.
@@ -115,15 +124,19 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     weld, points = _weld(vertices)
     tri = weld[faces]
     tri = tri[_non_degenerate(points, tri)]
-
-    seg, seg_dist, visible = _nearest_bones(points, starts, ends, scene)
-    seen = visible.any(axis=1)
-
     active = np.zeros(len(points), dtype=bool)
     active[tri.ravel()] = True
+    label = _components(len(points), tri)
+
+    normals = scene_normals = None
+    if scene is not None:
+        normals = _vertex_normals(points, tri, label)
+        scene_normals = _scene_normals(scene)
+    seg, seg_dist, visible = _nearest_bones(points, normals, starts, ends, scene, scene_normals)
+    seen = visible.any(axis=1)
+
     c = np.where(seen, C_VISIBLE, C_HIDDEN)
     if len(tri):
-        label = _components(len(points), tri)
         counts = np.bincount(label[active], minlength=label.max() + 1)
         seeing = np.bincount(label[active], weights=seen[active], minlength=len(counts))
         layer = seeing < LAYER_VISIBLE_FRACTION * np.maximum(counts, 1)
@@ -171,14 +184,55 @@ def _non_degenerate(points, tri):
 
 
 def _components(n, tri):
+    """Connected component of each point over the triangles (an unreferenced point is its own)."""
     edges = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]]])
     graph = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
     return connected_components(graph, directed=False)[1]
 
 
-def _nearest_bones(points, starts, ends, scene):
+def _outward_face_normals(points, tri, label):
+    """Unit face normals, flipped per connected component whose signed volume is negative (an
+    inside-out part).  The volume is taken about the component's centroid, so an open part still gets
+    the sign its closed surroundings suggest."""
+    if len(tri) == 0:
+        return np.zeros((0, 3))
+    a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
+    cross = np.cross(b - a, c - a)
+    comp = label[tri[:, 0]]
+    ncomp = label.max() + 1
+    count = np.bincount(label, minlength=ncomp)
+    centroid = np.stack([np.bincount(label, weights=points[:, i], minlength=ncomp) for i in range(3)], 1)
+    centroid /= np.maximum(count, 1)[:, None]
+    volume = np.bincount(comp, weights=np.einsum("mk,mk->m", a - centroid[comp], cross), minlength=ncomp)
+    sign = np.where(volume < 0, -1.0, 1.0)[comp]
+    length = np.linalg.norm(cross, axis=1)
+    return cross * (sign / np.where(length > 0, length, 1.0))[:, None]
+
+
+def _vertex_normals(points, tri, label):
+    """Area-weighted outward normals of the points (zero for a point in no triangle)."""
+    face = _outward_face_normals(points, tri, label)
+    a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
+    weighted = face * np.linalg.norm(np.cross(b - a, c - a), axis=1)[:, None]
+    out = np.zeros_like(points)
+    for corner in range(3):
+        np.add.at(out, tri[:, corner], weighted)
+    length = np.linalg.norm(out, axis=1)
+    return out / np.where(length > 0, length, 1.0)[:, None]
+
+
+def _scene_normals(scene: RayScene):
+    """Outward unit normals of the scene's triangles (components found on its welded vertices, so that
+    UV seams do not cut a part into pieces with unreliable volume signs)."""
+    weld, points = _weld(scene.vertices)
+    tri = weld[scene.faces]
+    return _outward_face_normals(points, tri, _components(len(points), tri))
+
+
+def _nearest_bones(points, normals, starts, ends, scene, scene_normals):
     """The CANDIDATE_BONES nearest bones of each point, nearest first: (bone (n, k), distance (n, k),
-    visible (n, k)).  Visibility is one batched Embree call per chunk over all (point, bone) pairs."""
+    visible (n, k)).  Visibility (module docstring) is one batched Embree call per chunk of points over
+    all (point, candidate bone) pairs that start into the point's surface."""
     k = min(CANDIDATE_BONES, len(starts))
     axis = ends - starts
     len2 = np.einsum("bk,bk->b", axis, axis)
@@ -194,21 +248,31 @@ def _nearest_bones(points, starts, ends, scene):
         d = np.linalg.norm(closest - v[:, None, :], axis=2)
         near = np.argpartition(d, k - 1, axis=1)[:, :k] if k < d.shape[1] else np.argsort(d, axis=1)
         near = np.take_along_axis(near, np.argsort(np.take_along_axis(d, near, 1), axis=1), 1)
+        length = np.take_along_axis(d, near, 1)
         seg[lo:lo + len(v)] = near
-        dist[lo:lo + len(v)] = np.take_along_axis(d, near, 1)
+        dist[lo:lo + len(v)] = length
         if scene is None:
             continue
-        target = np.take_along_axis(closest, near[..., None], 1)  # (n, k, 3)
-        length = dist[lo:lo + len(v)]
-        cast = length > 2 * RAY_OFFSET  # a point on its bone sees it
-        if not cast.any():
-            continue
-        origin = np.broadcast_to(v[:, None, :], target.shape)[cast]
-        unit = (target[cast] - origin) / length[cast][:, None]
-        hits = scene.first_hits(origin + unit * RAY_OFFSET, unit, length[cast] - RAY_OFFSET)
-        block = np.zeros(cast.shape, dtype=bool)
-        block[cast] = hits.hit
-        visible[lo:lo + len(v)] = ~block
+        unit = (np.take_along_axis(closest, near[..., None], 1) - v[:, None, :]) / np.maximum(length, 1e-300)[..., None]
+        normal = normals[lo:lo + len(v)]
+        # The bone must lie behind the point's own surface (Pinocchio's cone test, widened to the
+        # half-space); a point in no triangle has no surface and passes.
+        behind = np.einsum("nkc,nc->nk", unit, normal) < 0
+        behind |= ~normal.any(axis=1)[:, None]
+        near_bone = length <= 2 * RAY_OFFSET  # on its bone: nothing can block it
+        cast = behind & ~near_bone
+        ok = near_bone.copy()
+        if cast.any():
+            origin = np.broadcast_to(v[:, None, :], unit.shape)[cast]
+            u = unit[cast]
+            hits = scene.first_hits(origin + u * RAY_OFFSET, u, length[cast] - RAY_OFFSET)
+            hit = hits.hit
+            # Entering a surface (a part sunk into this one, skin under this layer) keeps the ray
+            # inside the character; leaving one means it crossed air to reach the bone.
+            enters = np.zeros(len(u), dtype=bool)
+            enters[hit] = np.einsum("mk,mk->m", u[hit], scene_normals[hits.triangle[hit]]) < 0
+            ok[cast] = ~hit | enters
+        visible[lo:lo + len(v)] = ok
     return seg, dist, visible
 
 
