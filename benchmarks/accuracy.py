@@ -1,0 +1,352 @@
+"""Joint-placement accuracy against the artists' joints of the shared ground-truth characters.
+
+    python benchmarks/accuracy.py [--assets DIR] [--json OUT] [--variants] [--runs N]
+
+Rigs every character in the folder (default ``<repo>/../shared/assets``) in-process and prints, per
+character: each core joint's error, the character's mean, its worst joint, whether the detected
+forward agreed with the artist's, and the rig time; then the overall mean (the mean of the
+characters' means), the largest character mean, and how many characters failed to rig.  Exit code 1
+if any failed.
+
+Error of a joint = distance(our joint for the role, the artist's joint for the role) / the
+character's height x 100, over ``template.CORE_ROLES`` the character has (joints.json ``semantic``)
+and does not exclude (``exclude``).  ``--variants`` adds the lowered-arm variants of the T-pose
+characters (``benchmarks.variants``), summarised apart.
+
+A hidden ``--predictor {rig,gt,bbox}`` swaps the rigger for a stand-in: ``gt`` answers the artist's
+joints (error 0), ``bbox`` places every joint at fixed fractions of the mesh's bounding box in the
+character's frame (given the artist's forward), the floor any method has to beat.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+if __package__ in (None, ""):  # run as a script: make `benchmarks` importable
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from usd_autorig import template  # noqa: E402
+from usd_autorig.errors import AutoRigError  # noqa: E402
+
+from benchmarks import common  # noqa: E402
+
+# Detected forward within this angle of the artist's counts as agreeing.
+FORWARD_AGREES_DEG = 30.0
+
+SHORT = {
+    "hips": "hips", "neck": "neck", "head": "head",
+    "l_upperarm": "lUArm", "r_upperarm": "rUArm", "l_elbow": "lElb", "r_elbow": "rElb",
+    "l_wrist": "lWri", "r_wrist": "rWri", "l_hip": "lHip", "r_hip": "rHip",
+    "l_knee": "lKnee", "r_knee": "rKnee", "l_ankle": "lAnk", "r_ankle": "rAnk",
+}
+
+
+# ------------------------------------------------------------------------------------------ scoring
+
+
+def score_character(joints_json: dict, predicted: dict) -> dict:
+    """Score one character: ``predicted`` maps role -> world xyz (extra roles are ignored).
+
+    Returns ``name``, ``height``, ``roles`` (the scored roles), ``errors`` {role: % of height},
+    ``missing`` (scored roles with no finite prediction: not in ``errors``), ``mean`` (over
+    ``errors``; NaN if empty), ``worst_role`` and ``worst_error``.
+    """
+    height = float(joints_json["height"])
+    if not (math.isfinite(height) and height > 0):
+        raise ValueError(f"{joints_json.get('name')}: height {height!r} is not positive")
+    roles = common.scored_roles(joints_json)
+    errors: dict[str, float] = {}
+    missing: list[str] = []
+    for role in roles:
+        value = predicted.get(role)
+        p = None if value is None else np.asarray(value, dtype=np.float64).reshape(-1)
+        if p is None or p.shape != (3,) or not np.isfinite(p).all():
+            missing.append(role)
+            continue
+        errors[role] = float(np.linalg.norm(p - common.role_position(joints_json, role)) / height * 100.0)
+    worst = max(errors, key=errors.__getitem__) if errors else None
+    return {
+        "name": joints_json.get("name"),
+        "height": height,
+        "roles": list(roles),
+        "errors": errors,
+        "missing": missing,
+        "mean": float(np.mean(list(errors.values()))) if errors else float("nan"),
+        "worst_role": worst,
+        "worst_error": errors[worst] if worst else float("nan"),
+    }
+
+
+def predicted_roles(result) -> dict[str, tuple[float, float, float]]:
+    """A pipeline Rig -> {role: world xyz} for every role whose template joint it has."""
+    skeleton = result.skeleton
+    positions = np.asarray(skeleton.positions, dtype=np.float64)
+    out = {}
+    for role, joint in template.ROLE_TO_JOINT.items():
+        if joint in skeleton.names:
+            out[role] = tuple(float(c) for c in positions[skeleton.index(joint)])
+    return out
+
+
+# ---------------------------------------------------------------------------------------- predictors
+
+
+@dataclass
+class Prediction:
+    roles: dict  # role -> xyz
+    forward: np.ndarray | None  # the detected world forward, None if the predictor has none
+    forward_given: bool = False  # the predictor was handed the artist's forward (not a detection)
+
+
+def predict_rig(asset: common.Asset, joints: dict) -> tuple[Prediction, float]:
+    from usd_autorig.pipeline import rig
+    from usd_autorig.read import open_stage
+
+    stage = open_stage(str(asset.usda))
+    start = time.perf_counter()
+    result = rig(stage)
+    elapsed = time.perf_counter() - start
+    frame = getattr(result, "frame", None)
+    forward = None if frame is None else np.asarray(frame.forward, dtype=np.float64)
+    return Prediction(predicted_roles(result), forward), elapsed
+
+
+def predict_gt(asset: common.Asset, joints: dict) -> tuple[Prediction, float]:
+    start = time.perf_counter()
+    roles = {role: tuple(p) for role, p in common.artist_roles(joints).items()}
+    return Prediction(roles, common.forward_vector(joints), forward_given=True), time.perf_counter() - start
+
+
+# Fixed fractions for the bbox baseline: (left, up) with left a fraction of the bbox width from its
+# centre (+ = the character's left) and up a fraction of the height from the floor; depth = the
+# bbox's middle.  Adult proportions (Drillis & Contini, template.py) for a T-pose whose span is ~1.08
+# x height: shoulder joint 0.10 H out, elbow +0.186 H, wrist +0.146 H; shoulder height 0.818 H,
+# hip 0.53 H, knee 0.285 H, ankle 0.039 H.
+BBOX_FRACTIONS: dict[str, tuple[float, float]] = {
+    "hips": (0.0, 0.53), "spine": (0.0, 0.60), "chest": (0.0, 0.70), "neck": (0.0, 0.83), "head": (0.0, 0.87),
+    "l_shoulder": (0.05, 0.81), "l_upperarm": (0.09, 0.81), "l_elbow": (0.26, 0.81), "l_wrist": (0.40, 0.81),
+    "l_hip": (0.045, 0.50), "l_knee": (0.045, 0.285), "l_ankle": (0.045, 0.039), "l_toe": (0.045, 0.01),
+}
+BBOX_FRACTIONS.update({"r_" + r[2:]: (-x, y) for r, (x, y) in list(BBOX_FRACTIONS.items()) if r.startswith("l_")})
+
+
+def predict_bbox(asset: common.Asset, joints: dict) -> tuple[Prediction, float]:
+    from usd_autorig.read import open_stage, read_character
+
+    start = time.perf_counter()
+    mesh = read_character(open_stage(str(asset.usda)))
+    up, fwd, left = common.up_vector(joints), common.forward_vector(joints), common.left_vector(joints)
+    basis = np.stack([left, up, fwd])  # rows
+    local = mesh.vertices @ basis.T
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    mid, size = (lo + hi) / 2, hi - lo
+    roles = {}
+    for role, (fx, fy) in BBOX_FRACTIONS.items():
+        q = np.array([mid[0] + fx * size[0], lo[1] + fy * size[1], mid[2]])
+        roles[role] = tuple(q @ basis)
+    return Prediction(roles, fwd, forward_given=True), time.perf_counter() - start
+
+
+PREDICTORS: dict[str, Callable] = {"rig": predict_rig, "gt": predict_gt, "bbox": predict_bbox}
+
+
+# ------------------------------------------------------------------------------------------- running
+
+
+def angle_deg(a, b) -> float:
+    a, b = common.unit(a), common.unit(b)
+    return math.degrees(math.acos(float(np.clip(a @ b, -1.0, 1.0))))
+
+
+def evaluate(asset: common.Asset, predictor: Callable, runs: int = 1) -> dict:
+    """Rig one character ``runs`` times (scoring the first) and score it; never raises for the
+    character's own failure: ``status`` is "ok", "failed" (an AutoRigError, with its one-line
+    message) or "crashed" (any other exception: a bug; its traceback goes to stderr)."""
+    joints = asset.joints()
+    row: dict = {"name": asset.name, "variant_of": asset.variant_of, "pose": joints.get("pose"),
+                 "forward_truth": [float(c) for c in common.forward_vector(joints)]}
+    times: list[float] = []
+    prediction = None
+    try:
+        for _ in range(max(1, runs)):
+            pred, elapsed = predictor(asset, joints)
+            times.append(elapsed)
+            prediction = prediction or pred
+    except AutoRigError as exc:
+        return {**row, "status": "failed", "error": f"{type(exc).__name__}: {exc}", "times_s": times}
+    except Exception as exc:  # noqa: BLE001 - a bug in the rigger must not stop the benchmark
+        print(f"--- {asset.name}: crashed ---", file=sys.stderr)
+        traceback.print_exc(file=sys.stderr)
+        message = " ".join(str(exc).split())[:300]
+        return {**row, "status": "crashed", "error": f"{type(exc).__name__}: {message}", "times_s": times}
+
+    score = score_character(joints, prediction.roles)
+    row.update(score)
+    row["name"] = asset.name
+    row["times_s"] = times
+    row["time_s"] = statistics.median(times)
+    if prediction.forward is not None:
+        ang = angle_deg(prediction.forward, joints["forward"])
+        row.update(forward_detected=[float(c) for c in prediction.forward], forward_angle_deg=ang,
+                   forward_ok=ang <= FORWARD_AGREES_DEG, forward_given=prediction.forward_given)
+    else:
+        row.update(forward_detected=None, forward_angle_deg=None, forward_ok=None, forward_given=False)
+    if score["missing"]:
+        row["status"] = "failed"
+        row["error"] = f"no joint predicted for scored role(s) {', '.join(score['missing'])}"
+    else:
+        row["status"] = "ok"
+    return row
+
+
+def group_of(row: dict) -> str:
+    if row.get("variant_of") is None:
+        return "characters"
+    return f"variants {row['pose']}"
+
+
+def summarise(rows: list[dict]) -> dict:
+    ok = [r for r in rows if r["status"] == "ok"]
+    means = [r["mean"] for r in ok if math.isfinite(r["mean"])]
+    worst = max(ok, key=lambda r: r["mean"], default=None)
+    fwd = [r["forward_ok"] for r in ok if r.get("forward_ok") is not None]
+    return {
+        "characters": len(rows),
+        "rigged": len(ok),
+        "failed": len(rows) - len(ok),
+        "failed_names": [r["name"] for r in rows if r["status"] != "ok"],
+        "mean": float(np.mean(means)) if means else None,
+        "max_mean": worst["mean"] if worst else None,
+        "max_mean_name": worst["name"] if worst else None,
+        "forward_agreed": int(sum(fwd)),
+        "forward_checked": len(fwd),
+        "median_time_s": float(np.median([r["time_s"] for r in ok])) if ok else None,
+    }
+
+
+def _fmt(x, spec=".1f") -> str:
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
+
+
+def print_table(rows: list[dict], summaries: dict[str, dict], out=None) -> None:
+    out = sys.stdout if out is None else out
+    roles = template.CORE_ROLES
+    name_w = max([len("character")] + [len(r["name"]) for r in rows])
+    head = f"{'character':<{name_w}} {'pose':>4} " + " ".join(f"{SHORT[r]:>5}" for r in roles)
+    head += f" {'mean':>6} {'worst':>13} {'fwd':>4} {'time s':>7}"
+    print("joint error, % of character height (- = role not scored)", file=out)
+    print(head, file=out)
+    print("-" * len(head), file=out)
+    for r in rows:
+        lead = f"{r['name']:<{name_w}} {str(r.get('pose') or ''):>4} "
+        if r["status"] != "ok" and "errors" not in r:
+            print(lead + f"{r['status'].upper()}: {r['error']}", file=out)
+            continue
+        cells = " ".join(f"{_fmt(r['errors'].get(role)):>5}" for role in roles)
+        worst = f"{SHORT.get(r['worst_role'], r['worst_role'] or '-')} {_fmt(r['worst_error'])}"
+        fwd = "-" if r.get("forward_ok") is None else ("yes" if r["forward_ok"] else "NO")
+        line = lead + cells + f" {_fmt(r['mean'], '.2f'):>6} {worst:>13} {fwd:>4} {_fmt(r['time_s'], '.2f'):>7}"
+        if r["status"] != "ok":
+            line += f"  {r['status'].upper()}: {r['error']}"
+        print(line, file=out)
+    print(file=out)
+    for group, s in summaries.items():
+        fwd = f"forward agreed {s['forward_agreed']}/{s['forward_checked']}" if s["forward_checked"] else "forward -"
+        print(
+            f"{group}: overall mean {_fmt(s['mean'], '.2f')}% (mean of {s['rigged']} character means), "
+            f"max character mean {_fmt(s['max_mean'], '.2f')}% ({s['max_mean_name'] or '-'}), "
+            f"failed {s['failed']}/{s['characters']}, {fwd}, median rig time {_fmt(s['median_time_s'], '.2f')} s",
+            file=out,
+        )
+    failed = [r for r in rows if r["status"] != "ok"]
+    for r in failed:
+        print(f"{r['status'].upper()} {r['name']}: {r['error']}", file=out)
+
+
+def _json_safe(x):
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return _json_safe(x.item())
+    return x
+
+
+def run(assets: list[common.Asset], predictor: str = "rig", runs: int = 1) -> tuple[list[dict], dict[str, dict]]:
+    fn = PREDICTORS[predictor]
+    rows = [evaluate(a, fn, runs) for a in sorted(assets, key=lambda a: a.name)]
+    groups: dict[str, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(group_of(r), []).append(r)
+    summaries = {g: summarise(groups[g]) for g in sorted(groups, key=lambda g: (g != "characters", g))}
+    if len(groups) > 1:
+        summaries["all"] = summarise(rows)
+    return rows, summaries
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="Joint-placement accuracy against the shared ground-truth characters.")
+    ap.add_argument("--assets", default=None, help=f"ground-truth folder (default: {common.SHARED_ASSETS})")
+    ap.add_argument("--json", default=None, metavar="OUT", help="write every number to this JSON file")
+    ap.add_argument("--variants", action="store_true", help="add the lowered-arm (45, 70 degree) variants of the T-pose characters")
+    ap.add_argument("--runs", type=int, default=1, help="rig each character N times; time = the median")
+    ap.add_argument("--predictor", choices=sorted(PREDICTORS), default="rig", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.runs < 1:
+        ap.error("--runs must be at least 1")
+
+    directory = common.shared_assets_dir(args.assets)
+    try:
+        assets = common.find_assets(directory)
+    except FileNotFoundError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if not assets:
+        print(f"error: {directory}: no NAME.joints.json + NAME.usda characters", file=sys.stderr)
+        return 2
+    if args.predictor == "rig":
+        try:
+            import usd_autorig.pipeline  # noqa: F401
+        except ImportError as exc:
+            print(f"error: usd_autorig.pipeline cannot be imported ({exc})", file=sys.stderr)
+            return 2
+    if args.variants:
+        from benchmarks import variants
+
+        assets = assets + variants.variant_assets(assets)
+
+    rows, summaries = run(assets, args.predictor, args.runs)
+    print(f"predictor {args.predictor}, {len(rows)} characters from {directory}, runs {args.runs}")
+    print_table(rows, summaries)
+    if args.json:
+        payload = {
+            "predictor": args.predictor,
+            "assets": str(directory),
+            "runs": args.runs,
+            "core_roles": list(template.CORE_ROLES),
+            "forward_agrees_deg": FORWARD_AGREES_DEG,
+            "characters": rows,
+            "summary": summaries,
+        }
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(_json_safe(payload), fh, indent=1)
+    return 1 if any(r["status"] != "ok" for r in rows) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
