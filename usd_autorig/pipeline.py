@@ -9,7 +9,7 @@ import numpy as np
 from pxr import Usd
 
 from . import bodymap, frame, joints, read, silhouette, skeleton
-from .errors import AutoRigError, RigFailure
+from .errors import AutoRigError, InputError, RigFailure
 from .raycast import RayScene
 
 
@@ -87,3 +87,30 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
         "chains": {k: f"{len(c.points)} slices, stopped: {c.stop_reason}" for k, c in placement.chains.items()},
     }
     return Rig(character=character, frame=fr, skeleton=skel, weights=skin, diagnostics=diagnostics)
+
+
+def rig_file(input_path: str, output_path: str, options: RigOptions | None = None, *,
+             flatten: bool = False, replace: bool = False):
+    """Rig the character in ``input_path`` and write the rig to ``output_path``.
+
+    Returns ``(rig, write_report)``.  The output path is checked before any work is done, and the
+    file appears only once it is whole.
+    """
+    from . import write
+    from pxr import UsdSkel
+
+    options = options or RigOptions()
+    write.check_output_path(input_path, output_path, flatten)
+    stage = read.open_stage(input_path)
+    root = stage.GetPrimAtPath(options.prim) if options.prim else stage.GetPseudoRoot()
+    if root and not replace:
+        for prim in Usd.PrimRange(root, Usd.TraverseInstanceProxies()):
+            if prim.IsA(UsdSkel.Skeleton):
+                raise InputError(
+                    f"{input_path}: already rigged: {prim.GetPath()} is a UsdSkel Skeleton; "
+                    "use --replace to rig it anew"
+                )
+    result = rig(stage, options)
+    report = write.write_rig(stage, input_path, output_path, result.character, result.skeleton,
+                             result.weights, flatten=flatten, replace=replace, time=options.time)
+    return result, report

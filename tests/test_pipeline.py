@@ -1,0 +1,84 @@
+"""The method end to end on real characters: joints against the artists' within the issue's figures."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from usd_autorig import template
+from usd_autorig.errors import NotHumanoidError
+from usd_autorig.pipeline import RigOptions, rig
+from usd_autorig.read import open_stage
+
+
+def core_errors(result, joints_json: dict) -> dict:
+    errors = {}
+    for role in template.CORE_ROLES:
+        if role not in joints_json["semantic"] or role in joints_json.get("exclude", {}):
+            continue
+        ours = result.skeleton.positions[result.skeleton.index(template.ROLE_TO_JOINT[role])]
+        theirs = np.asarray(joints_json["joints"][joints_json["semantic"][role]])
+        errors[role] = float(np.linalg.norm(ours - theirs) / joints_json["height"] * 100)
+    return errors
+
+
+@pytest.fixture(scope="module")
+def shared_scores(shared_assets):
+    scores = {}
+    for joints_path in sorted(shared_assets.glob("*.joints.json")):
+        name = joints_path.name[: -len(".joints.json")]
+        gt = json.loads(joints_path.read_text())
+        result = rig(open_stage(str(shared_assets / f"{name}.usda")), RigOptions(weights=False))
+        scores[name] = core_errors(result, gt)
+    return scores
+
+
+def test_every_shared_character_rigs(shared_scores, shared_assets):
+    assert len(shared_scores) == len(list(shared_assets.glob("*.joints.json"))) == 20
+
+
+def test_shared_mean_core_error_within_5_percent(shared_scores):
+    means = {name: np.mean(list(e.values())) for name, e in shared_scores.items()}
+    overall = float(np.mean(list(means.values())))
+    assert overall <= 5.0, f"overall mean {overall:.2f}% of height; per character {means}"
+
+
+def test_no_shared_character_above_15_percent(shared_scores):
+    means = {name: float(np.mean(list(e.values()))) for name, e in shared_scores.items()}
+    worst = max(means, key=means.get)
+    assert means[worst] <= 15.0, f"{worst}: mean {means[worst]:.2f}% of height"
+
+
+def test_example_joints_match_construction(example_usda, example_joints):
+    gt = json.loads(example_joints.read_text())
+    result = rig(open_stage(str(example_usda)), RigOptions(weights=False))
+    errors = core_errors(result, gt)
+    assert len(errors) == len(template.CORE_ROLES)
+    assert np.mean(list(errors.values())) < 5.0, errors
+    assert max(errors.values()) < 10.0, errors
+
+
+def test_left_is_the_characters_own_left(example_usda):
+    result = rig(open_stage(str(example_usda)), RigOptions(weights=False))
+    skel = result.skeleton
+    # The example faces +Z with Y up, so its own left is +X.
+    for name in ("Arm", "ForeArm", "Hand", "UpLeg", "Leg", "Foot"):
+        assert skel.positions[skel.index("Left" + name)][0] > 0 > skel.positions[skel.index("Right" + name)][0]
+
+
+def test_a_box_is_not_a_humanoid(tmp_path):
+    from pxr import Usd, UsdGeom
+
+    path = tmp_path / "cube.usda"
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.Xform.Define(stage, "/Root")
+    cube = UsdGeom.Mesh.Define(stage, "/Root/Cube")
+    pts = [(x, y, z) for x in (0, 1) for y in (0, 1) for z in (0, 1)]
+    cube.CreatePointsAttr(pts)
+    cube.CreateFaceVertexCountsAttr([4] * 6)
+    cube.CreateFaceVertexIndicesAttr([0, 1, 3, 2, 4, 6, 7, 5, 0, 4, 5, 1, 2, 3, 7, 6, 0, 2, 6, 4, 1, 5, 7, 3])
+    stage.GetRootLayer().Save()
+    with pytest.raises(NotHumanoidError):
+        rig(open_stage(str(path)), RigOptions(weights=False))
