@@ -21,6 +21,8 @@ from .silhouette import Silhouette, row_runs
 # Arc length (fraction of height) over which the outline's heading is read: longer than a belt or
 # a hem jog, shorter than a forearm.
 _HEADING_WINDOW = 0.03
+# Length of outline (fraction of height) over which an arm's underside keeps going out.
+_ARM_STRETCH = 0.08
 # A side path "climbs" while its heading is steeper than this (sine of ~20 degrees); the armpit is
 # where it stops climbing.
 _CLIMB = 0.35
@@ -115,19 +117,25 @@ def _lowest(y: np.ndarray) -> int:
 
 
 def _armpit(side: np.ndarray, sign: float, crotch_y: float) -> np.ndarray | None:
-    """Where the side path (foot -> hand) stops climbing and turns out along the arm."""
+    """Where the side path (foot -> hand) stops climbing and turns out along the arm.
+
+    The turn must hold over a short and a long stretch: a belt or a hem jogs outward for a short
+    stretch and climbs again; the underside of an arm keeps going out.
+    """
     step = np.linalg.norm(np.diff(side, axis=0), axis=1)
     arc = np.concatenate([[0.0], np.cumsum(step)])
-    ahead = np.minimum(np.searchsorted(arc, arc + _HEADING_WINDOW), len(side) - 1)
-    heading = side[ahead] - side
-    length = np.linalg.norm(heading, axis=1)
-    turning = (heading[:, 1] < _CLIMB * length) & (sign * heading[:, 0] > 0) & (length > 0)
-    turning &= side[:, 1] > crotch_y + _ARMPIT_ABOVE_CROTCH
+    turning = (side[:, 1] > crotch_y + _ARMPIT_ABOVE_CROTCH) & (arc[-1] - arc > _ARM_STRETCH)
+    for window, outward in ((_HEADING_WINDOW, 0.3), (_ARM_STRETCH, 0.0)):
+        ahead = np.minimum(np.searchsorted(arc, arc + window), len(side) - 1)
+        heading = side[ahead] - side
+        length = np.linalg.norm(heading, axis=1)
+        turning &= (heading[:, 1] < _CLIMB * length) & (sign * heading[:, 0] > outward * length) & (length > 0)
     candidates = np.flatnonzero(turning)
     if len(candidates) == 0:
         return None
     i = int(candidates[0])
-    window = side[i : ahead[i] + 1]
+    ahead = min(int(np.searchsorted(arc, arc[i] + _HEADING_WINDOW)), len(side) - 1)
+    window = side[i : ahead + 1]
     return window[int(np.argmax(window[:, 1]))]
 
 
