@@ -19,6 +19,7 @@ import os
 import signal
 import tempfile
 import threading
+import time as time_module
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
@@ -32,10 +33,11 @@ from .skeleton import Skeleton
 EXTENSIONS = (".usda", ".usdc", ".usd", ".usdz")
 # Rest pose skinned by UsdSkel must land on the static mesh within this fraction of the height.
 REST_POSE_TOLERANCE = 1e-4
-# Matrices equal within this (relative to the character's size, or absolute for rotations).
+# Matrices equal within this: relative to the translation's size, absolute for the last column.
 _EPS = 1e-9
-# usdz entries carry the file's mtime; a fixed one keeps two packagings byte-identical.
-_USDZ_MTIME = 946684800  # 2000-01-01T00:00:00Z
+# usdz entries carry the file's mtime as a local-time DOS date: a fixed local date keeps two
+# packagings byte-identical, in any time zone.
+_USDZ_DATE = (2000, 1, 1, 0, 0, 0, 0, 0, -1)
 # Root-layer metadata copied from IN: stage metadata is never read from sublayers, and a sublayer
 # whose timeCodesPerSecond differs from the root's gets its time samples rescaled.
 _COPIED_METADATA = ("timeCodesPerSecond", "framesPerSecond", "startTimeCode", "endTimeCode")
@@ -114,7 +116,8 @@ def atomic_output(path: str):
         raise
     finally:
         for sig, handler in previous.items():
-            signal.signal(sig, handler)
+            # None: a handler installed outside Python; the default is the nearest we can restore.
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -147,7 +150,7 @@ def write_rig(
         raise RigFailure(f"{output_path}: the stage given is not opened on {input_path}")
     if in_layer.dirty:
         raise RigFailure(f"{input_path}: the input layer has unsaved edits in memory; OUT would not match IN")
-    if not flatten and any(_same_file(layer.realPath, out) for layer in stage.GetUsedLayers() if layer.realPath):
+    if any(_same_file(layer.realPath, out) for layer in stage.GetUsedLayers() if layer.realPath):
         raise UsageError(f"{output_path}: is a layer the input depends on; writing it would change IN")
     indices, values = _check_rig_data(character, skeleton, weights, output_path)
 
@@ -249,8 +252,8 @@ def _working_stage(stage: Usd.Stage, in_layer: Sdf.Layer, flatten: bool):
         root = Sdf.Layer.CreateAnonymous(".usda")
         # Time metadata first, so the sublayer composes with no time rescaling from the start.
         for key in _COPIED_METADATA:
-            if in_layer.HasInfo(key):
-                root.SetInfo(key, in_layer.GetInfo(key))
+            if in_layer.pseudoRoot.HasInfo(key):
+                root.pseudoRoot.SetInfo(key, in_layer.pseudoRoot.GetInfo(key))
         # Composed through IN's identifier; the relative path is written at export.
         root.subLayerPaths.append(in_layer.identifier)
     work = Usd.Stage.Open(root, Usd.Stage.LoadAll)
@@ -264,7 +267,9 @@ def _make_real(work: Usd.Stage, paths: list[Sdf.Path], notes: list[str]) -> None
         prim = work.GetPrimAtPath(path)
         while prim and prim.IsInstanceProxy():
             # Outermost instance first: the inner ones are proxies until it is made real.
-            outer = next(p for p in path.GetPrefixes() if work.GetPrimAtPath(p).IsInstance())
+            outer = next((p for p in path.GetPrefixes() if work.GetPrimAtPath(p).IsInstance()), None)
+            if outer is None:
+                raise RigFailure(f"{path}: instance proxy with no instance above it")
             work.GetPrimAtPath(outer).SetInstanceable(False)
             notes.append(f"made {outer} non-instanceable")
             prim = work.GetPrimAtPath(path)
@@ -290,7 +295,8 @@ def _wrap_at_root(work: Usd.Stage, paths: list[Sdf.Path], notes: list[str]):
     """Flatten mode: move the root prims holding the meshes under a new SkelRoot prim."""
     wrapper = _unique_child(work, Sdf.Path.absoluteRootPath, "Character")
     UsdSkel.Root.Define(work, wrapper)
-    tops = sorted({p.GetPrefixes()[0] for p in paths})
+    # In traversal order, so that the meshes keep their order under the wrapper.
+    tops = list(dict.fromkeys(p.GetPrefixes()[0] for p in paths))
     layer = work.GetRootLayer()
     default = layer.defaultPrim
     for top in tops:
@@ -388,11 +394,12 @@ def _bake_intermediates(work, skel_root_path, intermediates, parts, snapshot, tc
             continue
         if xf.TransformMightBeTimeVarying() or xf.GetResetXformStack() or not _close(_np(xf.GetLocalTransformation(tc)), np.eye(4)):
             reset.append(path)
+    time_varying = {p: UsdGeom.Xformable(work.GetPrimAtPath(p)).TransformMightBeTimeVarying() for p in reset}
     for path in reset:
         UsdGeom.Xformable(work.GetPrimAtPath(path)).ClearXformOpOrder()
     intermediate_set = set(intermediates)
     cache = UsdGeom.XformCache(tc)
-    baked: dict[Sdf.Path, list[str]] = {}
+    baked: list[Sdf.Path] = []
 
     def below(prim):
         # The first Xformable prim on each branch off the intermediate chain.
@@ -404,29 +411,29 @@ def _bake_intermediates(work, skel_root_path, intermediates, parts, snapshot, tc
             else:
                 yield from below(child)
 
-    starts = [skel_root_path] + list(intermediates)
-    for start in starts:
+    for start in [skel_root_path] + list(intermediates):
         for prim in below(work.GetPrimAtPath(start)):
             path = prim.GetPath()
             xf = UsdGeom.Xformable(prim)
             # A mesh resetting the xform stack would be placed by its local xform in Blender but
             # relative to the SkelRoot by geomBindTransform: bake it too.
-            needs = not _close(_np(cache.GetLocalToWorldTransform(prim)), snapshot[path])
-            needs = needs or (path in parts and xf.GetResetXformStack())
-            if not needs:
+            resets_stack = path in parts and xf.GetResetXformStack()
+            if _close(_np(cache.GetLocalToWorldTransform(prim)), snapshot[path]) and not resets_stack:
                 continue
             local = snapshot[path] @ np.linalg.inv(_np(cache.GetParentToWorldTransform(prim)))
             xf.ClearXformOpOrder()
             xf.AddTransformOp(opSuffix=_BAKE_SUFFIX).Set(Gf.Matrix4d(local.tolist()))
-            owner = next((str(r) for r in reset if path.HasPrefix(r)), str(path))
-            baked.setdefault(owner, []).append(str(path))
+            baked.append(path)
+            if resets_stack:
+                notes.append(f"baked the world transform of {path} (it reset the xform stack)")
     for path in reset:
-        count = len(baked.get(str(path), []))
-        varying = " (time-varying; baked at the bind time)" if UsdGeom.Xformable(work.GetPrimAtPath(path)).TransformMightBeTimeVarying() else ""
+        count = sum(1 for b in baked if b.HasPrefix(path))
+        if count == 0:
+            # Its ops never applied (a typeless prim's) or cancelled out: nothing to carry down.
+            notes.append(f"cleared the xformOps of {path} (they did not move anything)")
+            continue
+        varying = " (time-varying: baked at the bind time)" if time_varying[path] else ""
         notes.append(f"baked transform of {path} into {count} prim{'s' if count != 1 else ''}{varying}")
-    for owner, items in baked.items():
-        if owner not in {str(r) for r in reset}:
-            notes.append(f"baked the full transform of {owner} (it reset the xform stack)")
 
 
 def _check_placement(work, paths, character, tc, where) -> None:
@@ -517,7 +524,8 @@ def _export(root: Sdf.Layer, out: str, in_layer, input_path: str, flatten: bool,
                     inner = os.path.join(scratch, os.path.splitext(os.path.basename(out))[0] + ".usdc")
                     if not final.Export(inner):
                         raise RigFailure(f"{where}: could not write the layer to package")
-                    os.utime(inner, (_USDZ_MTIME, _USDZ_MTIME))
+                    stamp = time_module.mktime(_USDZ_DATE)
+                    os.utime(inner, (stamp, stamp))
                     if not UsdUtils.CreateNewUsdzPackage(Sdf.AssetPath(inner), tmp):
                         raise RigFailure(f"{where}: could not create the usdz package")
             elif not final.Export(tmp):
