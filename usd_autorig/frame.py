@@ -93,7 +93,9 @@ def detect_frame(
     up_vec = up_vec / np.linalg.norm(up_vec)
     centroids, areas = _surface_samples(vertices, faces)
     heights = centroids @ up_vec
-    low, high = float(heights.min()), float(heights.max())
+    # The extent comes from the vertices themselves: centroids fall short of the soles and the top.
+    vertex_heights = vertices[np.unique(faces)] @ up_vec
+    low, high = float(vertex_heights.min()), float(vertex_heights.max())
     height = high - low
     if not np.isfinite(height) or height <= 0:
         raise InputError(f"{where}: the mesh has no extent along up")
