@@ -162,17 +162,8 @@ def _across_center(sil, point, along):
 
 
 def _leg_chain(scene, sil, bmap, side):
-    sign = SIGN[side]
     crotch = bmap.crotch
-    row = int(sil.row(crotch[1] - 3 * sil.spacing))
-    runs = row_runs(sil.mask[row])
-    centers = sil.x0 + (runs.mean(axis=1) - 0.5) * sil.spacing
-    on_side = sign * (centers - crotch[0]) > 0
-    if not on_side.any():
-        raise NotHumanoidError(f"no {side} leg under the crotch")
-    # The widest run on the side is the thigh (a codpiece or a tassel between the legs is narrower).
-    widths = runs[:, 1] - runs[:, 0]
-    x = float(centers[on_side][np.argmax(widths[on_side])])
+    x = _leg_column(sil, bmap.foot[side], crotch[1] - 3 * sil.spacing)
     down_dir = np.array([0.0, -1.0, 0.0])
     # Entry just under the crotch; on a character of parts that may be a gap between the torso
     # piece and the thigh piece, so look further down for the first inside point.
@@ -191,6 +182,27 @@ def _leg_chain(scene, sil, bmap, side):
         slices = down.slices + (down.slices[-1],)
         down = Chain(points=points, slices=slices, stop_reason=down.stop_reason + "; extended to the sole")
     return down, entry
+
+
+def _leg_column(sil, foot, y_top) -> float:
+    """x of the leg's middle at height y_top, found by following the leg's run up from its foot.
+
+    Under the crotch the row may cross a codpiece, a tassel or a hanging hand as well: only the
+    run that connects down to the foot is the leg.
+    """
+    r0 = int(np.clip(sil.row(foot[1]), 0, sil.shape[0] - 1))
+    r1 = int(np.clip(sil.row(y_top), r0, sil.shape[0] - 1))
+    c = (foot[0] - sil.x0) / sil.spacing
+    lo, hi = c - 1, c + 1
+    for r in range(r0, r1 + 1):  # rows of pixels from the sole to the crotch, a few dozen
+        runs = row_runs(sil.mask[r])
+        if len(runs) == 0:
+            continue
+        overlap = np.minimum(runs[:, 1], hi + 1) - np.maximum(runs[:, 0], lo)
+        if overlap.max() <= 0:
+            continue
+        lo, hi = runs[int(np.argmax(overlap))]
+    return float(sil.x0 + 0.5 * (lo + hi - 1) * sil.spacing)
 
 
 def _within(sil):

@@ -8,18 +8,21 @@ Each bone owner j gets the weight field w_j that solves the heat equilibrium
 on the surface: L is the cotangent Laplace-Beltrami operator (Meyer et al. 2003), H is diagonal with
 H_ii = c / d_i^2 for d_i the distance from vertex i to the nearest bone that it *sees* (the segment to
 the bone is not blocked by the mesh), and p_j,i is 1 when that bone belongs to j (split evenly when
-several bones are equally near).  Multiplying by the lumped mass matrix M (L = M^-1 K) makes the system
-symmetric, (K + M H) w_j = M H p_j, one sparse factorisation shared by all owners.  The weights are a
+several bones are equally near).  With L = -M^-1 K (K the positive semi-definite cotangent stiffness
+matrix, M the lumped mass matrix), multiplying by M makes the system symmetric positive definite,
+(K + M H) w_j = M H p_j: one sparse factorisation serves all owners.  The weights are a
 partition of unity because sum_j p_j = 1 and K 1 = 0.
 
 Visibility.  The paper tests that the segment from a vertex to its bone lies inside the character;
 Pinocchio checks that the mesh does not block it and that the bone lies behind the vertex's surface
-(``vectorInCone``).  Characters here are many separate, overlapping parts (legs sunk into the torso,
-clothes over skin), so "any hit blocks" would hide most of an overlap from every bone.  A ray is
-therefore taken to stay inside the character when it starts into the vertex's own surface (the bone is
-behind it) and its first hit, if any, *enters* another surface rather than leaving one: leaving a
-surface is what a ray does when it crosses open air to another limb.  Normals are oriented outward per
-connected component (by the sign of its volume), so inside-out parts do not invert the test.
+(``vectorInCone``).  Here a ray must start into the vertex's own surface (within 60 degrees of the
+inward normal) and is then *clear* if it hits nothing on the way to the bone, or passes *through
+skin* if its first hit enters another surface rather than leaving one (leaving a surface is what a
+ray does when it crosses open air to another limb).  A vertex uses the bones it sees clearly; only
+if it sees none clearly, the ones it reaches through skin: clothing over a body sees its bones only
+through the skin, while a torso vertex must not take the shoulder bone inside a sunk-in arm part.
+Normals are oriented outward per connected component (by the sign of its volume), so inside-out
+parts do not invert the test.  Bones farther than VISIBLE_RANGE times the nearest are not used.
 
 Everything works in the normalised character frame (height 1), so the epsilons below are fractions of
 the character's height.
@@ -43,6 +46,14 @@ WELD_DISTANCE = 1e-7
 # Rays start this far along their direction and ignore hits this close to the vertex, so a vertex does
 # not occlude itself on its own (float32 in Embree) triangles.
 RAY_OFFSET = 1e-4
+# A vertex is heated by the nearest bone it sees only if that bone is within this factor of its
+# nearest bone's distance (Pinocchio: 1.0001, the nearest only; beyond it diffusion decides).
+VISIBLE_RANGE = 2.0
+# What a vertex's ray to a candidate bone found (_nearest_bones).
+HIDDEN, CLEAR, THROUGH_SKIN = 0, 1, 2
+# Half-angle (degrees) of the cone about the inward normal in which a vertex's bone must lie
+# (Pinocchio's vectorInCone uses 60).
+BEHIND_CONE = 60.0
 # Bones this close to the nearest share the vertex (Pinocchio's factor: two equally near bones both
 # heat it instead of an arbitrary one winning).
 SHARED_FACTOR = 1.0001
@@ -71,6 +82,8 @@ MIN_TRIANGLE_AREA = 1e-14
 MIN_WEIGHT = 1e-3
 # Vertices per chunk of the vertex-to-bone distance computation (bounds memory at ~1M vertices).
 _CHUNK = 1 << 15
+# Components with at least this many vertices are factorised alone, the rest together.
+_BATCH_VERTICES = 5000
 
 
 @dataclass(frozen=True)
@@ -102,8 +115,8 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
 
     ``vertices`` are all bound points (N, 3) and ``faces`` (M, 3) their triangles, in the normalised
     frame; ``scene`` is the shaping geometry used for the visibility test (None: every bone visible).
-    Duplicate points are welded for the solve; points in no (non-degenerate) triangle take their
-    nearest bone directly.  Every row sums to 1.
+    Duplicate points are welded for the solve; points in no (non-degenerate) triangle take the
+    nearest bone they see (else the nearest) directly.  Every row sums to 1.
     """
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
@@ -132,7 +145,15 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     if scene is not None:
         normals = _vertex_normals(points, tri, label)
         scene_normals = _scene_normals(scene)
-    seg, seg_dist, visible = _nearest_bones(points, normals, starts, ends, scene, scene_normals)
+    seg, seg_dist, sight = _nearest_bones(points, normals, starts, ends, scene, scene_normals)
+    # A bone much farther than the nearest does not heat the vertex even if it sees it: on top of the
+    # head a vertex may see a shoulder through the skull and not the head bone beside it.
+    in_range = seg_dist <= VISIBLE_RANGE * seg_dist[:, :1] + 1e-12
+    clear = (sight == CLEAR) & in_range
+    through = (sight == THROUGH_SKIN) & in_range
+    # Clear sight first; a path into another surface only when no bone is in clear sight (clothing
+    # over skin).  Otherwise a torso vertex would take the shoulder bone inside a sunk-in arm part.
+    visible = clear | through
     seen = visible.any(axis=1)
 
     c = np.where(seen, C_VISIBLE, C_HIDDEN)
@@ -156,7 +177,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
 
     w = p.toarray()
     if len(tri):
-        w[active] = _solve_heat(points, tri, active, heat, p)
+        w[active] = _solve_heat(points, tri, active, label, heat, p)
 
     cols, weights = _top_influences(w, p, max_influences)
     # Padding slots (weight 0) point at joint 0 rather than at whatever joint was dropped there.
@@ -231,15 +252,16 @@ def _scene_normals(scene: RayScene):
 
 def _nearest_bones(points, normals, starts, ends, scene, scene_normals):
     """The CANDIDATE_BONES nearest bones of each point, nearest first: (bone (n, k), distance (n, k),
-    visible (n, k)).  Visibility (module docstring) is one batched Embree call per chunk of points over
-    all (point, candidate bone) pairs that start into the point's surface."""
+    sight (n, k) HIDDEN / CLEAR / THROUGH_SKIN; all CLEAR without a scene).  Visibility (module
+    docstring) is one batched Embree call per chunk of points over all (point, candidate bone) pairs
+    that start into the point's surface."""
     k = min(CANDIDATE_BONES, len(starts))
     axis = ends - starts
     len2 = np.einsum("bk,bk->b", axis, axis)
     inv_len2 = np.where(len2 > 0, 1.0 / np.where(len2 > 0, len2, 1.0), 0.0)  # a zero-length bone is a point
     seg = np.empty((len(points), k), dtype=np.int64)
     dist = np.empty((len(points), k))
-    visible = np.ones((len(points), k), dtype=bool)
+    visible = np.ones((len(points), k), dtype=np.int8)
     for lo in range(0, len(points), _CHUNK):
         v = points[lo:lo + _CHUNK]
         rel = v[:, None, :] - starts[None]
@@ -255,13 +277,14 @@ def _nearest_bones(points, normals, starts, ends, scene, scene_normals):
             continue
         unit = (np.take_along_axis(closest, near[..., None], 1) - v[:, None, :]) / np.maximum(length, 1e-300)[..., None]
         normal = normals[lo:lo + len(v)]
-        # The bone must lie behind the point's own surface (Pinocchio's cone test, widened to the
-        # half-space); a point in no triangle has no surface and passes.
-        behind = np.einsum("nkc,nc->nk", unit, normal) < 0
+        # The bone must lie behind the point's own surface, within BEHIND_CONE of straight in
+        # (Pinocchio's cone test): a ray grazing the surface would leave it unseen within RAY_OFFSET.
+        # A point in no triangle has no surface and passes.
+        behind = np.einsum("nkc,nc->nk", unit, normal) < -np.cos(np.radians(BEHIND_CONE))
         behind |= ~normal.any(axis=1)[:, None]
         near_bone = length <= 2 * RAY_OFFSET  # on its bone: nothing can block it
         cast = behind & ~near_bone
-        ok = near_bone.copy()
+        ok = near_bone.astype(np.int8) * CLEAR
         if cast.any():
             origin = np.broadcast_to(v[:, None, :], unit.shape)[cast]
             u = unit[cast]
@@ -271,13 +294,18 @@ def _nearest_bones(points, normals, starts, ends, scene, scene_normals):
             # inside the character; leaving one means it crossed air to reach the bone.
             enters = np.zeros(len(u), dtype=bool)
             enters[hit] = np.einsum("mk,mk->m", u[hit], scene_normals[hits.triangle[hit]]) < 0
-            ok[cast] = ~hit | enters
+            ok[cast] = np.where(hit, np.where(enters, THROUGH_SKIN, HIDDEN), CLEAR)
         visible[lo:lo + len(v)] = ok
     return seg, dist, visible
 
 
-def _solve_heat(points, tri, active, heat, p):
-    """Solve (K + M H) W = M H P on the active vertices for every owner column at once."""
+def _solve_heat(points, tri, active, label, heat, p):
+    """Solve (K + M H) W = M H P on the active vertices; returns W (active vertices, owners).
+
+    Components do not interact, so the system is solved per batch of components (each large one
+    alone, the small ones together) and only for the owners that heat some vertex of the batch: a leg
+    is solved for its four owners, not for all of them, which divides the triangular solves' cost.
+    """
     idx = np.flatnonzero(active)
     local = np.full(len(points), -1, dtype=np.int64)
     local[idx] = np.arange(len(idx))
@@ -297,12 +325,26 @@ def _solve_heat(points, tri, active, heat, p):
     # Lumped (barycentric) mass: a third of each incident triangle's area.
     mass = np.bincount(t.ravel(), weights=np.repeat(cross[:, 0] / 6.0, 3), minlength=m)
     mh = mass * heat[idx]
-    system = (stiffness + sp.diags(mh)).tocsc()
-    rhs = p[idx].multiply(mh[:, None]).toarray()
-    # The matrix is symmetric positive definite; a symmetric fill-reducing ordering keeps the LU
-    # factors close to a Cholesky factor's size.
-    solution = splu(system, permc_spec="MMD_AT_PLUS_A").solve(rhs)
-    return np.clip(solution, 0.0, None)
+    system = (stiffness + sp.diags(mh)).tocsr()
+    rhs = p[idx].multiply(mh[:, None]).tocsr()
+
+    comp = np.unique(label[idx], return_inverse=True)[1].ravel()
+    size = np.bincount(comp)
+    batch = np.where(size >= _BATCH_VERTICES, np.arange(len(size)), -1)[comp]
+    order = np.argsort(batch, kind="stable")
+    cuts = np.flatnonzero(np.diff(batch[order])) + 1
+    out = np.zeros((m, p.shape[1]))
+    for rows in np.split(order, cuts):
+        block = rhs[rows]
+        cols = np.unique(block.indices)
+        if len(cols) == 0:
+            continue  # cannot happen (every component has heat), but never factor for nothing
+        # Symmetric positive definite, so no pivoting is needed: SuperLU's symmetric mode keeps the
+        # fill-reducing column order on the rows too (a partial-pivoting LU was slower).
+        lu = splu(system[rows][:, rows].tocsc(), permc_spec="COLAMD", diag_pivot_thresh=0.0,
+                  options={"SymmetricMode": True})
+        out[np.ix_(rows, cols)] = lu.solve(block[:, cols].toarray())
+    return np.clip(out, 0.0, None)
 
 
 def _top_influences(w, p, k):
