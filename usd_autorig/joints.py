@@ -116,8 +116,10 @@ def _arm_chain(scene, sil, bmap, side):
         raise NotHumanoidError(f"no inside point found in the {side} arm")
     within = _within(sil)
     outward = march(scene, entry, out_dir, STEP, within=within, bridge=BRIDGE)
-    if len(outward.points) < 3:
+    if len(outward.points) == 0:
         raise NotHumanoidError(f"the {side} arm could not be followed from its entry point ({outward.stop_reason})")
+    # A short march (a glove or a bracer of its own with a gap before it) is prolonged to the
+    # hand tip below; the silhouette vouches for the arm's extent.
     anchor = np.array([armpit[0], armpit[1], entry[2]])
     inward = march(scene, entry, -out_dir, STEP, until=lambda p: (p - anchor) @ out_dir < 0, within=within, bridge=BRIDGE)
     points = np.concatenate([inward.points[::-1], outward.points])
