@@ -153,7 +153,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     through = (sight == THROUGH_SKIN) & in_range
     # Clear sight first; a path into another surface only when no bone is in clear sight (clothing
     # over skin).  Otherwise a torso vertex would take the shoulder bone inside a sunk-in arm part.
-    visible = clear | through
+    visible = np.where(clear.any(axis=1)[:, None], clear, through)
     seen = visible.any(axis=1)
 
     c = np.where(seen, C_VISIBLE, C_HIDDEN)
@@ -234,10 +234,9 @@ def _vertex_normals(points, tri, label):
     """Area-weighted outward normals of the points (zero for a point in no triangle)."""
     face = _outward_face_normals(points, tri, label)
     a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
-    weighted = face * np.linalg.norm(np.cross(b - a, c - a), axis=1)[:, None]
-    out = np.zeros_like(points)
-    for corner in range(3):
-        np.add.at(out, tri[:, corner], weighted)
+    weighted = np.tile(face * np.linalg.norm(np.cross(b - a, c - a), axis=1)[:, None], (3, 1))
+    corners = tri.T.ravel()  # the three corners of every face, matching the tiled rows
+    out = np.stack([np.bincount(corners, weights=weighted[:, i], minlength=len(points)) for i in range(3)], 1)
     length = np.linalg.norm(out, axis=1)
     return out / np.where(length > 0, length, 1.0)[:, None]
 
@@ -261,7 +260,7 @@ def _nearest_bones(points, normals, starts, ends, scene, scene_normals):
     inv_len2 = np.where(len2 > 0, 1.0 / np.where(len2 > 0, len2, 1.0), 0.0)  # a zero-length bone is a point
     seg = np.empty((len(points), k), dtype=np.int64)
     dist = np.empty((len(points), k))
-    visible = np.ones((len(points), k), dtype=np.int8)
+    sight = np.full((len(points), k), CLEAR, dtype=np.int8)
     for lo in range(0, len(points), _CHUNK):
         v = points[lo:lo + _CHUNK]
         rel = v[:, None, :] - starts[None]
@@ -275,7 +274,8 @@ def _nearest_bones(points, normals, starts, ends, scene, scene_normals):
         dist[lo:lo + len(v)] = length
         if scene is None:
             continue
-        unit = (np.take_along_axis(closest, near[..., None], 1) - v[:, None, :]) / np.maximum(length, 1e-300)[..., None]
+        target = np.take_along_axis(closest, near[..., None], 1)
+        unit = (target - v[:, None, :]) / np.maximum(length, 1e-300)[..., None]
         normal = normals[lo:lo + len(v)]
         # The bone must lie behind the point's own surface, within BEHIND_CONE of straight in
         # (Pinocchio's cone test): a ray grazing the surface would leave it unseen within RAY_OFFSET.
@@ -295,8 +295,8 @@ def _nearest_bones(points, normals, starts, ends, scene, scene_normals):
             enters = np.zeros(len(u), dtype=bool)
             enters[hit] = np.einsum("mk,mk->m", u[hit], scene_normals[hits.triangle[hit]]) < 0
             ok[cast] = np.where(hit, np.where(enters, THROUGH_SKIN, HIDDEN), CLEAR)
-        visible[lo:lo + len(v)] = ok
-    return seg, dist, visible
+        sight[lo:lo + len(v)] = ok
+    return seg, dist, sight
 
 
 def _solve_heat(points, tri, active, label, heat, p):

@@ -1,0 +1,418 @@
+"""Bone-heat skin weights (usd_autorig.weights) on a synthetic humanoid in the normalised frame.
+
+The character is built from separate, overlapping parts (tubes, a subdivided box torso, a sphere
+head, box feet, a floating "earring") around a hand-placed template skeleton: x = the character's
+left, y = up, z = forward, height 1, feet on y = 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from usd_autorig import template
+from usd_autorig.raycast import RayScene
+from usd_autorig.weights import SkinWeights, bone_segments, compute_weights
+
+NAMES = template.JOINT_NAMES
+PARENTS = template.PARENT_INDEX
+J = template.INDEX
+END_JOINTS = [J[n] for n in NAMES if n.endswith("_End")]
+FOREARM_SUBTREE = [J["LeftForeArm"], J["LeftHand"], J["LeftHand_End"]]
+
+
+def _mirror(left: dict[str, tuple]) -> dict[str, tuple]:
+    return {k.replace("Left", "Right"): (-x, y, z) for k, (x, y, z) in left.items()}
+
+
+CENTRE = {
+    "Hips": (0.0, 0.52, 0.0), "Spine": (0.0, 0.59, 0.0), "Spine1": (0.0, 0.66, 0.0),
+    "Spine2": (0.0, 0.73, 0.0), "Neck": (0.0, 0.82, 0.0), "Head": (0.0, 0.87, 0.0),
+    "HeadTop_End": (0.0, 1.0, 0.0),
+}
+LEGS = {
+    "LeftUpLeg": (0.09, 0.49, 0.0), "LeftLeg": (0.09, 0.27, 0.0), "LeftFoot": (0.09, 0.05, 0.0),
+    "LeftToeBase": (0.09, 0.015, 0.09), "LeftToe_End": (0.09, 0.015, 0.15),
+}
+T_ARMS = {
+    "LeftShoulder": (0.04, 0.79, 0.0), "LeftArm": (0.15, 0.79, 0.0), "LeftForeArm": (0.34, 0.79, 0.0),
+    "LeftHand": (0.50, 0.79, 0.0), "LeftHand_End": (0.60, 0.79, 0.0),
+}
+# Arms hanging down beside the torso with a 2 cm gap: the torso's sides are nearer the arm bones
+# than the spine, and only visibility keeps the arm's weights off them.
+DOWN_ARMS = {
+    "LeftShoulder": (0.04, 0.78, 0.0), "LeftArm": (0.19, 0.77, 0.0), "LeftForeArm": (0.19, 0.58, 0.0),
+    "LeftHand": (0.19, 0.42, 0.0), "LeftHand_End": (0.19, 0.34, 0.0),
+}
+
+
+def skeleton(arms: dict[str, tuple]) -> np.ndarray:
+    table = {**CENTRE, **LEGS, **_mirror(LEGS), **arms, **_mirror(arms)}
+    return np.array([table[n] for n in NAMES], dtype=np.float64)
+
+
+def tube(a, b, radius, spacing=0.012) -> trimesh.Trimesh:
+    """A closed capsule from a to b with rings every ~spacing (trimesh's capsule has none along its
+    length, which leaves slivers the Laplacian cannot diffuse along)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    length = np.linalg.norm(b - a)
+    n_cap = max(3, int(np.ceil(np.pi / 2 * radius / spacing)))
+    n_cyl = max(1, int(np.ceil(length / spacing)))
+    n_around = max(8, int(np.ceil(2 * np.pi * radius / spacing)))
+    lo = np.linspace(-np.pi / 2, 0, n_cap + 1)[1:]
+    hi = np.linspace(0, np.pi / 2, n_cap + 1)[1:-1]
+    z = np.concatenate([radius * np.sin(lo), np.linspace(0, length, n_cyl + 1)[1:], length + radius * np.sin(hi)])
+    rho = np.concatenate([radius * np.cos(lo), np.full(n_cyl, radius), radius * np.cos(hi)])
+    theta = np.linspace(0, 2 * np.pi, n_around, endpoint=False)
+    ring = np.stack([rho[:, None] * np.cos(theta), rho[:, None] * np.sin(theta),
+                     np.broadcast_to(z[:, None], (len(z), n_around))], axis=2).reshape(-1, 3)
+    verts = np.vstack([[0, 0, -radius], ring, [0, 0, length + radius]])
+    r, k = np.meshgrid(np.arange(len(z) - 1), np.arange(n_around), indexing="ij")
+    r, k = r.ravel(), k.ravel()
+    v00, v01 = 1 + r * n_around + k, 1 + r * n_around + (k + 1) % n_around
+    v10, v11 = v00 + n_around, v01 + n_around
+    first, last = 1 + np.arange(n_around), 1 + (len(z) - 1) * n_around + np.arange(n_around)
+    top = len(verts) - 1
+    faces = np.vstack([
+        np.stack([v00, v01, v11], 1), np.stack([v00, v11, v10], 1),
+        np.stack([np.zeros(n_around, int), np.roll(first, -1), first], 1),
+        np.stack([np.full(n_around, top), last, np.roll(last, -1)], 1),
+    ])
+    mesh = trimesh.Trimesh(verts, faces, process=True)
+    if mesh.volume < 0:
+        mesh.invert()
+    align = trimesh.geometry.align_vectors([0, 0, 1], (b - a) / length)
+    mesh.apply_transform(align)
+    mesh.apply_translation(a)
+    assert mesh.is_watertight
+    return mesh
+
+
+def box(lo, hi, spacing=0.02) -> trimesh.Trimesh:
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    m = trimesh.creation.box(extents=hi - lo)
+    v, f = trimesh.remesh.subdivide_to_size(m.vertices, m.faces, spacing)
+    m = trimesh.Trimesh(v, f, process=True)
+    m.apply_translation((lo + hi) / 2)
+    return m
+
+
+def humanoid(arms: dict[str, tuple]):
+    """Parts by name (each a separate mesh) and the skeleton."""
+    pos = skeleton(arms)
+    left_arm_start = np.array(arms["LeftArm"]) + (np.array(arms["LeftShoulder"]) - arms["LeftArm"]) * 0.3
+    arm_end = np.array(arms["LeftHand_End"])
+    arm_dir = (arm_end - left_arm_start) / np.linalg.norm(arm_end - left_arm_start)
+    arm_end = arm_end - 0.03 * arm_dir
+    mirror = np.array([-1.0, 1.0, 1.0])
+    parts = {
+        "torso": box((-0.14, 0.47, -0.08), (0.14, 0.81, 0.08)),
+        "neck": tube((0, 0.77, 0), (0, 0.86, 0), 0.035),
+        "head": trimesh.creation.icosphere(subdivisions=3, radius=0.075),
+        "left_arm": tube(left_arm_start, arm_end, 0.03),
+        "right_arm": tube(left_arm_start * mirror, arm_end * mirror, 0.03),
+        "left_leg": tube((0.09, 0.50, 0), (0.09, 0.06, 0), 0.055),
+        "right_leg": tube((-0.09, 0.50, 0), (-0.09, 0.06, 0), 0.055),
+        "left_foot": box((0.05, 0.0, -0.04), (0.13, 0.05, 0.17)),
+        "right_foot": box((-0.13, 0.0, -0.04), (-0.05, 0.05, 0.17)),
+        "earring": trimesh.creation.icosphere(subdivisions=1, radius=0.012),
+    }
+    parts["head"].apply_translation((0, 0.925, 0))
+    parts["earring"].apply_translation((0.11, 0.93, 0))
+    return parts, pos
+
+
+def concatenate(parts: dict[str, trimesh.Trimesh]):
+    """(vertices, faces, {part name: vertex slice}) as the reader would produce them."""
+    slices, start = {}, 0
+    for name, mesh in parts.items():
+        slices[name] = slice(start, start + len(mesh.vertices))
+        start += len(mesh.vertices)
+    merged = trimesh.util.concatenate(list(parts.values()))
+    return np.asarray(merged.vertices), np.asarray(merged.faces, dtype=np.int64), slices
+
+
+def dense(sw: SkinWeights) -> np.ndarray:
+    out = np.zeros((len(sw.indices), len(NAMES)))
+    np.add.at(out, (np.repeat(np.arange(len(sw.indices)), sw.indices.shape[1]), sw.indices.ravel()),
+              sw.weights.ravel())
+    return out
+
+
+def rotation_y(deg: float) -> np.ndarray:
+    a = np.radians(deg)
+    return np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+
+
+def skin(vertices, sw: SkinWeights, transforms: np.ndarray) -> np.ndarray:
+    """Linear blend skinning: transforms (J, 3, 4) column-vector [R | t] per joint."""
+    homog = np.c_[vertices, np.ones(len(vertices))]
+    per = np.einsum("nkij,nj->nki", transforms[sw.indices], homog)  # (N, K, 3)
+    return np.einsum("nk,nki->ni", sw.weights.astype(np.float64), per)
+
+
+def forearm_bend(pos, deg=90.0) -> np.ndarray:
+    transforms = np.tile(np.eye(3, 4), (len(NAMES), 1, 1))
+    elbow = pos[J["LeftForeArm"]]
+    rot = rotation_y(deg)
+    for j in FOREARM_SUBTREE:
+        transforms[j, :, :3] = rot
+        transforms[j, :, 3] = elbow - rot @ elbow
+    return transforms
+
+
+@pytest.fixture(scope="module")
+def t_pose():
+    parts, pos = humanoid(T_ARMS)
+    vertices, faces, slices = concatenate(parts)
+    scene = RayScene(vertices, faces)
+    sw = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene)
+    return vertices, faces, slices, pos, scene, sw
+
+
+def check_valid(sw: SkinWeights, n: int, k: int = 4):
+    assert sw.indices.shape == (n, k) and sw.weights.shape == (n, k)
+    assert sw.indices.dtype == np.int32 and sw.weights.dtype == np.float32
+    assert np.all((sw.indices >= 0) & (sw.indices < len(NAMES)))
+    assert np.all(sw.weights >= 0)
+    np.testing.assert_allclose(sw.weights.sum(axis=1), 1.0, atol=1e-5)
+    assert np.all(np.diff(sw.weights, axis=1) <= 0), "rows not sorted by weight descending"
+    assert sw.weights[:, 0].min() > 0
+    assert sw.weights[sw.weights > 0].min() >= 1e-3 * (1 - 1e-6), "tiny weights are not dropped"
+    on_end = np.isin(sw.indices, END_JOINTS) & (sw.weights > 0)
+    assert not on_end.any(), "a leaf *_End joint got weight"
+
+
+def test_bone_segments_are_owned_by_the_parent():
+    pos = skeleton(T_ARMS)
+    starts, ends, owner = bone_segments(pos, PARENTS, NAMES)
+    assert len(owner) == len(NAMES) - 1  # one bone per parent -> child edge
+    assert not np.isin(owner, END_JOINTS).any()
+    by_end = {tuple(e): o for e, o in zip(ends, owner)}
+    assert by_end[tuple(pos[J["LeftHand"]])] == J["LeftForeArm"]
+    assert by_end[tuple(pos[J["HeadTop_End"]])] == J["Head"]
+    assert by_end[tuple(pos[J["LeftUpLeg"]])] == J["Hips"]
+    np.testing.assert_array_equal(starts, pos[owner])
+    assert set(owner) == set(range(len(NAMES))) - set(END_JOINTS)
+
+
+def test_rows_are_valid(t_pose):
+    vertices, _, _, _, _, sw = t_pose
+    check_valid(sw, len(vertices))
+
+
+def test_left_forearm_belongs_to_forearm_and_hand(t_pose):
+    vertices, _, slices, pos, _, sw = t_pose
+    w = dense(sw)
+    arm = np.arange(len(vertices))[slices["left_arm"]]
+    x = vertices[arm, 0]
+    forearm = arm[(x > pos[J["LeftForeArm"], 0] + 0.04) & (x < pos[J["LeftHand"], 0])]
+    assert len(forearm) > 50
+    share = w[forearm, J["LeftForeArm"]] + w[forearm, J["LeftHand"]]
+    assert share.min() > 0.5
+    assert w[forearm, J["LeftForeArm"]].mean() > 0.7
+    hand = arm[x > pos[J["LeftHand"], 0] + 0.03]
+    assert w[hand, J["LeftHand"]].mean() > 0.7
+    upper = arm[(x > pos[J["LeftArm"], 0] + 0.02) & (x < pos[J["LeftForeArm"], 0] - 0.05)]
+    assert w[upper, J["LeftArm"]].mean() > 0.7
+
+
+def test_elbow_blends_smoothly(t_pose):
+    """Heat diffusion, not nearest-bone: at the elbow both bones share the vertices."""
+    vertices, _, slices, pos, _, sw = t_pose
+    w = dense(sw)
+    arm = np.arange(len(vertices))[slices["left_arm"]]
+    elbow = arm[np.abs(vertices[arm, 0] - pos[J["LeftForeArm"], 0]) < 0.01]
+    assert len(elbow) > 10
+    assert np.all(w[elbow, J["LeftArm"]] > 0.15)
+    assert np.all(w[elbow, J["LeftForeArm"]] > 0.15)
+
+
+def test_no_forearm_weight_off_the_left_arm(t_pose):
+    vertices, _, slices, _, _, sw = t_pose
+    w = dense(sw)
+    for part in ("torso", "right_arm", "left_leg", "right_leg", "left_foot", "right_foot", "head", "neck"):
+        assert np.all(w[slices[part], J["LeftForeArm"]] == 0), part
+        assert np.all(w[slices[part], J["LeftHand"]] == 0), part
+
+
+def test_body_regions(t_pose):
+    vertices, _, slices, pos, _, sw = t_pose
+    w = dense(sw)
+    head = w[slices["head"]]
+    assert np.all(head[:, J["Head"]] + head[:, J["Neck"]] > 0.99)
+    assert head[:, J["Head"]].mean() > 0.75
+    crown = vertices[slices["head"], 1] > 0.95
+    assert head[crown, J["Head"]].min() > 0.9
+    leg = np.arange(len(vertices))[slices["left_leg"]]
+    y = vertices[leg, 1]
+    thigh = leg[(y < pos[J["LeftUpLeg"], 1] - 0.08) & (y > pos[J["LeftLeg"], 1] + 0.03)]
+    assert len(thigh) > 100
+    # Heat from the pelvis bone (Hips -> LeftUpLeg) fades down the thigh: at most ~15 % at its top.
+    assert np.all(w[thigh, J["LeftUpLeg"]] + w[thigh, J["LeftLeg"]] > 0.8)
+    assert w[thigh, J["LeftUpLeg"]].mean() > 0.75
+    shin = leg[(y < pos[J["LeftLeg"], 1] - 0.05) & (y > pos[J["LeftFoot"], 1] + 0.08)]
+    assert w[shin, J["LeftLeg"]].mean() > 0.75
+    right = {J[n] for n in NAMES if n.startswith("Right")}
+    assert w[slices["left_leg"]][:, sorted(right)].max() == 0
+    torso = w[slices["torso"]]
+    allowed = [J[n] for n in ("Hips", "Spine", "Spine1", "Spine2", "Neck", "LeftShoulder", "RightShoulder",
+                              "LeftArm", "RightArm", "LeftUpLeg", "RightUpLeg")]
+    assert np.delete(torso, allowed, axis=1).max() == 0
+    belly = vertices[slices["torso"], 1] < 0.6
+    trunk = [J[n] for n in ("Hips", "Spine", "Spine1", "Spine2", "LeftUpLeg", "RightUpLeg")]
+    assert torso[belly][:, trunk].sum(axis=1).mean() > 0.9
+
+
+def test_bending_the_elbow_moves_only_forearm_and_hand(t_pose):
+    vertices, _, slices, pos, _, sw = t_pose
+    moved = np.linalg.norm(skin(vertices, sw, forearm_bend(pos)) - vertices, axis=1)
+    for part in ("torso", "right_arm", "left_leg", "right_leg", "left_foot", "right_foot", "head", "neck",
+                 "earring"):
+        assert moved[slices[part]].max() < 1e-6, part
+    arm = np.arange(len(vertices))[slices["left_arm"]]
+    x = vertices[arm, 0]
+    hand = arm[x > pos[J["LeftHand"], 0]]
+    # Rigidly, a hand vertex 0.16-0.25 from the elbow moves sqrt(2) times that under a 90 degree turn.
+    assert moved[hand].min() > 0.15
+    shoulder = arm[x < pos[J["LeftArm"], 0] + 0.05]
+    assert moved[shoulder].max() < 0.01
+    # Identity transforms leave every vertex where it is (rows sum to 1).
+    rest = skin(vertices, sw, np.tile(np.eye(3, 4), (len(NAMES), 1, 1)))
+    np.testing.assert_allclose(rest, vertices, atol=1e-5)
+
+
+def test_floating_part_near_the_head_follows_the_head(t_pose):
+    _, _, slices, _, _, sw = t_pose
+    w = dense(sw)[slices["earring"]]
+    assert np.all(w[:, J["Head"]] > 0.9)
+
+
+def test_unreferenced_vertices_take_their_nearest_bone(t_pose):
+    vertices, faces, _, pos, scene, _ = t_pose
+    extra = np.array([[0.55, 0.79, 0.0], [-0.09, 0.35, 0.0], [0.0, 2.0, 0.0]])
+    sw = compute_weights(np.vstack([vertices, extra]), faces, pos, PARENTS, NAMES, scene=scene)
+    check_valid(sw, len(vertices) + 3)
+    tail = sw.indices[-3:, 0], sw.weights[-3:, 0]
+    assert list(tail[0]) == [J["LeftHand"], J["RightUpLeg"], J["Head"]]
+    np.testing.assert_allclose(tail[1], 1.0)
+
+
+def test_duplicate_vertices_are_welded(t_pose):
+    """Split the left arm at the elbow as a UV seam does: the halves still diffuse into each other."""
+    vertices, faces, slices, pos, scene, sw = t_pose
+    arm = slices["left_arm"]
+    in_arm = (faces >= arm.start).all(axis=1) & (faces < arm.stop).all(axis=1)
+    beyond = in_arm & (vertices[faces].mean(axis=1)[:, 0] > pos[J["LeftForeArm"], 0])
+    seam = np.intersect1d(faces[beyond].ravel(), faces[in_arm & ~beyond].ravel())
+    assert len(seam) >= 8
+    copy = np.full(len(vertices), -1)
+    copy[seam] = len(vertices) + np.arange(len(seam))
+    split = faces.copy()
+    sub = split[beyond]
+    split[beyond] = np.where(copy[sub] >= 0, copy[sub], sub)
+    split_vertices = np.vstack([vertices, vertices[seam]])
+    sw2 = compute_weights(split_vertices, split, pos, PARENTS, NAMES, scene=scene)
+    check_valid(sw2, len(split_vertices))
+    a, b = dense(sw), dense(sw2)
+    np.testing.assert_allclose(b[: len(vertices)], a, atol=1e-4)
+    np.testing.assert_array_equal(b[len(vertices):], b[seam])
+
+
+def test_visibility_keeps_arm_weights_off_the_torso():
+    parts, pos = humanoid(DOWN_ARMS)
+    vertices, faces, slices = concatenate(parts)
+    arm_joints = [J["LeftArm"], J["LeftForeArm"], J["LeftHand"]]
+    seen = dense(compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=RayScene(vertices, faces)))
+    blind = dense(compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=None))
+    torso = slices["torso"]
+    below_shoulder = vertices[torso, 1] < 0.72  # above, the upper arm is inside the torso box
+    # Without the visibility test the torso's sides take the arm (so the test can fail) ...
+    assert blind[torso][below_shoulder][:, arm_joints].max() > 0.3
+    # ... with it they do not.
+    assert seen[torso][below_shoulder][:, arm_joints].max() < 1e-3
+    arm = slices["left_arm"]
+    y = vertices[arm, 1]
+    forearm = (y < pos[J["LeftForeArm"], 1] - 0.04) & (y > pos[J["LeftHand"], 1])
+    assert (seen[arm][forearm][:, J["LeftForeArm"]] + seen[arm][forearm][:, J["LeftHand"]]).min() > 0.5
+    assert seen[arm][forearm][:, J["LeftForeArm"]].mean() > 0.7
+
+
+def open_sleeve(x0, x1, radius=0.05) -> trimesh.Trimesh:
+    """An open tube (a single sheet, no caps) along the left arm's line."""
+    sleeve = tube((x0, 0.79, 0), (x1, 0.79, 0), radius)
+    x = sleeve.vertices[sleeve.faces][:, :, 0]
+    sleeve.update_faces((x.min(axis=1) >= x0) & (x.max(axis=1) <= x1))
+    sleeve.remove_unreferenced_vertices()
+    return sleeve
+
+
+def test_sleeve_sees_its_bones_through_the_skin():
+    """A loose open sleeve over a left arm modelled only down to the elbow (the body under clothes is
+    often deleted).  Over the forearm and hand the sleeve sees the bones clearly; over the upper arm
+    only through the arm's skin, which must count: otherwise the covered part would get no heat and
+    take the weights of the forearm part by diffusion."""
+    parts, pos = humanoid(T_ARMS)
+    start = np.array(T_ARMS["LeftArm"]) + (np.array(T_ARMS["LeftShoulder"]) - T_ARMS["LeftArm"]) * 0.3
+    parts["left_arm"] = tube(start, (0.32, 0.79, 0), 0.03)  # ends at the elbow
+    parts["sleeve"] = open_sleeve(0.2, 0.62)
+    vertices, faces, slices = concatenate(parts)
+    sw = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=RayScene(vertices, faces))
+    check_valid(sw, len(vertices))
+    w = dense(sw)
+    rows = np.arange(len(vertices))[slices["sleeve"]]
+    x = vertices[rows, 0]
+    upper, fore, hand = rows[(x > 0.2) & (x < 0.28)], rows[(x > 0.4) & (x < 0.48)], rows[x > 0.54]
+    assert w[upper, J["LeftArm"]].mean() > 0.6
+    assert w[fore, J["LeftForeArm"]].mean() > 0.6
+    assert w[hand, J["LeftHand"]].mean() > 0.6
+
+
+def test_floating_part_is_heated_by_its_nearest_bones(t_pose):
+    """A blade floating in front of the left arm: its rays all leave it through its own surface, so it
+    sees no bone; such a component is heated by its nearest bones rather than left to diffusion."""
+    parts, pos = humanoid(T_ARMS)
+    parts["blade"] = tube((0.2, 0.79, 0.12), (0.6, 0.79, 0.12), 0.02)
+    vertices, faces, slices = concatenate(parts)
+    sw = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=RayScene(vertices, faces))
+    check_valid(sw, len(vertices))
+    w = dense(sw)
+    rows = np.arange(len(vertices))[slices["blade"]]
+    x = vertices[rows, 0]
+    upper, fore = rows[(x > 0.2) & (x < 0.28)], rows[(x > 0.38) & (x < 0.48)]
+    assert w[upper, J["LeftArm"]].mean() > 0.6
+    assert (w[fore, J["LeftForeArm"]] + w[fore, J["LeftHand"]]).mean() > 0.6
+    assert w[fore, J["LeftForeArm"]].mean() > 0.4
+    # The blade does not change the arm's own weights (the arm's rays never reach it).
+    _, _, base_slices, _, _, base = t_pose
+    assert base_slices["left_arm"] == slices["left_arm"]
+    np.testing.assert_allclose(w[slices["left_arm"]], dense(base)[slices["left_arm"]], atol=1e-6)
+
+
+def test_max_influences_and_degenerate_input():
+    parts, pos = humanoid(T_ARMS)
+    vertices, faces, _ = concatenate({"left_arm": parts["left_arm"], "torso": parts["torso"]})
+    # A zero-area face, a face with a repeated index and an exact duplicate vertex.
+    vertices = np.vstack([vertices, vertices[:2]])
+    n = len(vertices)
+    faces = np.vstack([faces, [[0, 1, n - 2]], [[3, 3, 4]]])
+    sw = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=None, max_influences=2)
+    check_valid(sw, n, k=2)
+    np.testing.assert_array_equal(dense(sw)[n - 2:], dense(sw)[:2])
+    empty = compute_weights(np.zeros((0, 3)), np.zeros((0, 3), int), pos, PARENTS, NAMES)
+    assert empty.indices.shape == (0, 4)
+    # Points only, no faces at all: every row is the nearest bone.
+    mid = (pos[[J["LeftForeArm"], J["Spine"]]] + pos[[J["LeftHand"], J["Spine1"]]]) / 2
+    pts = compute_weights(mid + [0, 0, 0.01], np.zeros((0, 3), int), pos, PARENTS, NAMES)
+    assert list(pts.indices[:, 0]) == [J["LeftForeArm"], J["Spine"]]
+
+
+def test_rejects_bad_input():
+    pos = skeleton(T_ARMS)
+    with pytest.raises(ValueError):
+        compute_weights(np.zeros((3, 3)), np.array([[0, 1, 5]]), pos, PARENTS, NAMES)
+    with pytest.raises(ValueError):
+        compute_weights(np.full((3, 3), np.nan), np.array([[0, 1, 2]]), pos, PARENTS, NAMES)
+    with pytest.raises(ValueError):
+        compute_weights(np.zeros((3, 3)), np.array([[0, 1, 2]]), pos[:5], PARENTS, NAMES)
