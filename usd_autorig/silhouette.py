@@ -32,6 +32,7 @@ class Silhouette:
     mask: np.ndarray  # (H, W) bool, row 0 at the bottom (y = y0)
     front: np.ndarray  # (H, W) z of the first hit from the front (nan where empty)
     back: np.ndarray  # (H, W) z of the first hit from behind (nan where empty)
+    shell: np.ndarray  # (H, W, 2) z where the ray enters and leaves the first solid shell from the front
     x0: float  # x of column 0
     y0: float  # y of row 0
     spacing: float
@@ -57,7 +58,7 @@ class Silhouette:
             rr, cc = np.nonzero(self.mask)
             k = np.argmin((rr - r) ** 2 + (cc - c) ** 2)
             r, c = rr[k], cc[k]
-        return float(0.5 * (self.front[r, c] + self.back[r, c]))
+        return float(self.shell[r, c].mean())
 
 
 def frontal_silhouette(scene: RayScene, bounds_min: np.ndarray, bounds_max: np.ndarray, rows: int = DEFAULT_ROWS) -> Silhouette:
@@ -82,6 +83,7 @@ def frontal_silhouette(scene: RayScene, bounds_min: np.ndarray, bounds_max: np.n
     front_t, back_t = hits.distance[:n], hits.distance[n:]
     front = np.where(np.isfinite(front_t), z_front - front_t, np.nan).reshape(height, width)
     back = np.where(np.isfinite(back_t), z_back + back_t, np.nan).reshape(height, width)
+    shell = _first_shell(scene, x, y, front.ravel()).reshape(height, width, 2)
     mask = np.isfinite(front)
     # Sheets hanging behind the body (capes) fill the gaps between legs and arms in a plain
     # silhouette.  Only sheet regions at least 5 pixels across are dropped: the grazing rim of
@@ -99,7 +101,39 @@ def frontal_silhouette(scene: RayScene, bounds_min: np.ndarray, bounds_max: np.n
         mask &= labels == (1 + int(np.argmax(sizes)))
     mask = bridge_blobs(mask)
     mask = open_enclosed_gaps(mask)
-    return Silhouette(mask=mask, front=front, back=back, x0=float(x0), y0=float(y0), spacing=float(spacing))
+    return Silhouette(mask=mask, front=front, back=back, shell=shell, x0=float(x0), y0=float(y0), spacing=float(spacing))
+
+
+def _first_shell(scene: RayScene, x, y, front_z) -> np.ndarray:
+    """Where each frontal ray enters and leaves the first shell thicker than a sheet.
+
+    The body's middle depth is the middle of that shell, not of front and back hits: a cape or a
+    backpack behind the body would drag it out of the body.  A sheet in front (a robe's panel) is
+    stepped through.  Open shells with no back face fall back to the back hit from behind.
+    """
+    n = len(x)
+    enter = front_z.copy()
+    leave = np.full(n, np.nan)
+    live = np.flatnonzero(np.isfinite(front_z))
+    eps = 1e-5
+    for _ in range(3):  # front shell, and up to two sheets in front of it
+        if len(live) == 0:
+            break
+        origins = np.stack([x[live], y[live], enter[live] - eps], axis=1)
+        hits = scene.first_hits(origins, np.tile([0.0, 0.0, -1.0], (len(live), 1)))
+        exit_z = enter[live] - eps - hits.distance
+        leave[live] = exit_z
+        thin = np.isfinite(exit_z) & (enter[live] - exit_z < SHEET_THICKNESS)
+        live = live[thin]
+        if len(live) == 0:
+            break
+        # Step past the sheet to the next surface behind it.
+        origins = np.stack([x[live], y[live], leave[live] - eps], axis=1)
+        nxt = scene.first_hits(origins, np.tile([0.0, 0.0, -1.0], (len(live), 1)))
+        ok = nxt.hit
+        enter[live[ok]] = leave[live[ok]] - eps - nxt.distance[ok]
+        live = live[ok]
+    return np.stack([enter, leave], axis=1)
 
 
 def bridge_blobs(mask: np.ndarray) -> np.ndarray:
