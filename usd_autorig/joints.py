@@ -130,6 +130,10 @@ def _arm_chain(scene, sil, bmap, side):
     tip3 = np.array([tip[0], tip[1], points[-1][2]])
     points = _extend(points, anchor, out_dir, at_start=True, min_gap=2 * STEP)
     points = _extend(points, tip3, out_dir, at_start=False, min_gap=2 * STEP)
+    # The shoulder joint is not at the armpit's cross-section but inside the shoulder, about one
+    # upper-arm radius further in (the humeral head sits medial to the axillary fold).
+    radius = float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]]))
+    points = np.vstack([points[0] - radius * out_dir, points])
     return Chain(points=points, slices=slices, stop_reason=outward.stop_reason), entry
 
 
