@@ -68,7 +68,7 @@ def main(argv=None) -> int:
 
         options = RigOptions(time=args.time, up=args.up, forward=args.forward, prim=args.prim,
                              debug_dir=args.debug)
-        result, report = rig_file(args.input, args.output, options, flatten=args.flatten, replace=args.replace)
+        results, reports = rig_file(args.input, args.output, options, flatten=args.flatten, replace=args.replace)
     except AutoRigError as exc:
         if verbose:
             traceback.print_exc()
@@ -84,13 +84,16 @@ def main(argv=None) -> int:
         print(f"usdautorig: error: {args_input(argv)}: rigging failed on an input that looked riggable "
               f"(internal error: {type(exc).__name__}: {first})", file=sys.stderr)
         return 4
-    print(f"usdautorig: rigged {report.skel_root} -> {report.output_path} "
-          f"({len(result.skeleton.names)} joints, {len(report.bound_meshes)} meshes bound; {result.frame.describe()})")
-    if verbose:
-        for key, value in result.diagnostics.items():
-            print(f"  {key}: {value}")
-        for note in report.notes:
-            print(f"  note: {note}")
+    if len(results) > 1:
+        print(f"usdautorig: {args.input} holds {len(results)} characters standing apart: rigging each under its own SkelRoot")
+    for result, report in zip(results, reports):
+        print(f"usdautorig: rigged {report.skel_root} -> {report.output_path} "
+              f"({len(result.skeleton.names)} joints, {len(report.bound_meshes)} meshes bound; {result.frame.describe()})")
+        if verbose:
+            for key, value in result.diagnostics.items():
+                print(f"  {key}: {value}")
+            for note in report.notes:
+                print(f"  note: {note}")
     return 0
 
 

@@ -32,11 +32,35 @@ class Rig:
     diagnostics: dict = field(default_factory=dict)
 
 
+# A character's height in metres must lie in this range; outside it the file's units are wrong.
+MIN_HEIGHT_M = 1e-3
+MAX_HEIGHT_M = 1e4
+
+
 def rig(stage: Usd.Stage, options: RigOptions | None = None) -> Rig:
-    """Rig the humanoid on ``stage``: read, normalise, raycast, place joints, weight."""
+    """Rig the humanoid on ``stage``: read, normalise, raycast, place joints, weight.
+
+    A stage holding several characters standing apart is refused here (use :func:`rig_all`, or
+    ``options.prim`` to pick one).
+    """
+    rigs = rig_all(stage, options)
+    if len(rigs) > 1:
+        roots = ", ".join(r.character.root_path for r in rigs)
+        raise InputError(f"{rigs[0].character.source}: the stage holds {len(rigs)} characters ({roots}); "
+                         "rig one with --prim PATH")
+    return rigs[0]
+
+
+def rig_all(stage: Usd.Stage, options: RigOptions | None = None) -> list[Rig]:
+    """Rig every character on ``stage`` (characters standing apart are rigged one by one)."""
     options = options or RigOptions()
-    character = read.read_character(stage, root=options.prim, time=options.time)
-    where = character.source
+    mesh = read.read_character(stage, root=options.prim, time=options.time)
+    characters = read.split_characters(mesh)
+    return [_guarded(character, options) for character in characters]
+
+
+def _guarded(character: read.CharacterMesh, options: RigOptions) -> Rig:
+    where = character.source if character.root_path in ("/", "") else f"{character.source}: {character.root_path}"
     try:
         return _rig_character(character, options, where)
     except AutoRigError:
@@ -50,6 +74,10 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     up = frame.parse_axis(options.up, "up")
     fwd = frame.parse_axis(options.forward, "forward")
     fr = frame.detect_frame(character.vertices, shaping, character.up_axis, up=up, forward=fwd, where=where)
+    metres = fr.height * character.meters_per_unit
+    if not MIN_HEIGHT_M <= metres <= MAX_HEIGHT_M:
+        raise InputError(f"{where}: the character is {metres:.3g} m tall (metersPerUnit {character.meters_per_unit:g}); "
+                         "outside 1 mm .. 10 km the file's units must be wrong")
     local = fr.to_local(character.vertices)
     used = np.unique(shaping)
     lo, hi = local[used].min(axis=0), local[used].max(axis=0)
@@ -93,7 +121,8 @@ def rig_file(input_path: str, output_path: str, options: RigOptions | None = Non
              flatten: bool = False, replace: bool = False):
     """Rig the character in ``input_path`` and write the rig to ``output_path``.
 
-    Returns ``(rig, write_report)``.  The output path is checked before any work is done, and the
+    Every character on the stage (or under ``options.prim``) is rigged under its own SkelRoot.
+    Returns ``(rigs, write_reports)``, one of each per character.  The output path is checked before any work is done, and the
     file appears only once it is whole.
     """
     from . import write
@@ -110,7 +139,8 @@ def rig_file(input_path: str, output_path: str, options: RigOptions | None = Non
                     f"{input_path}: already rigged: {prim.GetPath()} is a UsdSkel Skeleton; "
                     "use --replace to rig it anew"
                 )
-    result = rig(stage, options)
-    report = write.write_rig(stage, input_path, output_path, result.character, result.skeleton,
-                             result.weights, flatten=flatten, replace=replace, time=options.time)
-    return result, report
+    results = rig_all(stage, options)
+    reports = write.write_rigs(stage, input_path, output_path,
+                               [(r.character, r.skeleton, r.weights) for r in results],
+                               flatten=flatten, replace=replace, time=options.time)
+    return results, reports

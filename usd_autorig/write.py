@@ -141,9 +141,30 @@ def write_rig(
     ``weights`` is any object with ``.indices`` (N, K) int and ``.weights`` (N, K) float arrays,
     N = len(character.vertices), rows into ``skeleton.names``.
     """
+    return write_rigs(stage, input_path, output_path, [(character, skeleton, weights)],
+                      flatten=flatten, replace=replace, time=time)[0]
+
+
+def write_rigs(
+    stage: Usd.Stage,
+    input_path: str,
+    output_path: str,
+    rigs,
+    *,
+    flatten: bool = False,
+    replace: bool = False,
+    time: float | None = None,
+) -> list[WriteReport]:
+    """Author several characters' rigs, each under its own SkelRoot, into one OUT.
+
+    ``rigs`` is a sequence of ``(character, skeleton, weights)``; the characters' meshes must not
+    share a SkelRoot (their common ancestors must differ).
+    """
     out = check_output_path(input_path, output_path, flatten)
+    if not rigs:
+        raise RigFailure(f"{output_path}: nothing to write")
     if time is None:
-        time = character.time
+        time = rigs[0][0].time
     tc = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
     in_layer = stage.GetRootLayer()
     if not _same_file(in_layer.realPath or in_layer.identifier, input_path):
@@ -152,28 +173,35 @@ def write_rig(
         raise RigFailure(f"{input_path}: the input layer has unsaved edits in memory; OUT would not match IN")
     if any(_same_file(layer.realPath, out) for layer in stage.GetUsedLayers() if layer.realPath):
         raise UsageError(f"{output_path}: is a layer the input depends on; writing it would change IN")
-    indices, values = _check_rig_data(character, skeleton, weights, output_path)
+    checked = [_check_rig_data(c, s, w, output_path) for c, s, w in rigs]
 
+    reports = []
     try:
-        root, skel_root_path, skel_path, paths, notes = _author_rig(
-            stage, in_layer, character, skeleton, indices, values, flatten, replace, tc, output_path
-        )
+        work, root = _working_stage(stage, in_layer, flatten)
+        for (character, skeleton, _), (indices, values) in zip(rigs, checked):
+            skel_root_path, skel_path, paths, notes = _author_rig(
+                work, character, skeleton, indices, values, flatten, replace, tc, output_path
+            )
+            if any(r.skel_root == str(skel_root_path) for r in reports):
+                raise RigFailure(f"{output_path}: two characters would share the SkelRoot {skel_root_path}")
+            reports.append(WriteReport(output_path=out, skel_root=str(skel_root_path), skeleton=str(skel_path),
+                                       bound_meshes=[str(p) for p in paths], notes=notes))
+        _author_metadata(work, in_layer, rigs[0][0], Sdf.Path(reports[0].skel_root), flatten, reports[0].notes)
+        height = max(_height(c.vertices, c.up_axis) for c, _, _ in rigs)
+        error, problems = _rest_pose_check(work, tc, height)
+        if problems:
+            raise RigFailure(f"{output_path}: UsdSkel does not accept the rig: {problems[0]}")
+        if error > REST_POSE_TOLERANCE:
+            raise RigFailure(f"{output_path}: UsdSkel rest pose is off the mesh by {error:.2e} of the height")
     except Tf.ErrorException as exc:
         raise RigFailure(f"{output_path}: USD refused an edit: {_first_line(exc)}") from None
     _export(root, out, in_layer, input_path, flatten, output_path)
-    return WriteReport(
-        output_path=out,
-        skel_root=str(skel_root_path),
-        skeleton=str(skel_path),
-        bound_meshes=[str(p) for p in paths],
-        notes=notes,
-    )
+    return reports
 
 
-def _author_rig(stage, in_layer, character, skeleton, indices, values, flatten, replace, tc, output_path):
-    """Author the rig on a working stage; return its root layer (OUT-to-be) and what was made."""
+def _author_rig(work, character, skeleton, indices, values, flatten, replace, tc, output_path):
+    """Author one character's rig on the working stage; return what was made."""
     notes: list[str] = []
-    work, root = _working_stage(stage, in_layer, flatten)
     paths = [Sdf.Path(p.path) for p in character.parts]
     _make_real(work, paths, notes)
 
@@ -203,16 +231,7 @@ def _author_rig(stage, in_layer, character, skeleton, indices, values, flatten, 
         sl = character.part_slice(i)
         bind = snapshot[path] @ np.linalg.inv(skel_world)
         _bind_mesh(work.GetPrimAtPath(path), skel_path, indices[sl], values[sl], bind, len(skeleton.names), output_path)
-
-    _author_metadata(work, in_layer, character, skel_root_path, flatten, notes)
-    height = _height(character.vertices, character.up_axis)
-    error, problems = _rest_pose_check(work, tc, height)
-    if problems:
-        raise RigFailure(f"{output_path}: UsdSkel does not accept the rig: {problems[0]}")
-    if error > REST_POSE_TOLERANCE:
-        raise RigFailure(f"{output_path}: UsdSkel rest pose is off the mesh by {error:.2e} of the height")
-
-    return root, skel_root_path, skel_path, paths, notes
+    return skel_root_path, skel_path, paths, notes
 
 
 def _check_rig_data(character: CharacterMesh, skeleton: Skeleton, weights, where: str):
