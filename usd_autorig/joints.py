@@ -57,9 +57,13 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap, where: str = "
         chains[f"arm_{side}"] = arm
         landmarks[f"arm_entry_{side}"] = entry
         length = arm.arc_length()[-1]
+        wrist = _wrist_from_slices(arm)
+        if wrist is None:
+            wrist = ratios_arm.wrist * length
+            notes.append(f"{side} wrist: no hand widening seen, placed by the template ratio")
         joints[f"{prefix}Arm"] = arm.points[0]
-        joints[f"{prefix}ForeArm"] = arm.at_length(ratios_arm.elbow * length)
-        joints[f"{prefix}Hand"] = arm.at_length(ratios_arm.wrist * length)
+        joints[f"{prefix}ForeArm"] = arm.at_length(ratios_arm.elbow_of_wrist * wrist)
+        joints[f"{prefix}Hand"] = arm.at_length(wrist)
         joints[f"{prefix}Hand_End"] = arm.points[-1]
 
         leg, entry = _leg_chain(scene, sil, bmap, side)
@@ -85,7 +89,7 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap, where: str = "
         t = k / 4.0
         x = (1 - t) * hips[0] + t * neck[0]
         y = (1 - t) * hips[1] + t * neck[1]
-        joints[name] = np.array([x, y, sil.mid_depth(x, y)])
+        joints[name] = np.array([x, y, _core_depth(scene, sil, x, y)])
     for side in SIDES:
         prefix = "Left" if side == "left" else "Right"
         arm = joints[f"{prefix}Arm"]
@@ -135,6 +139,41 @@ def _arm_chain(scene, sil, bmap, side):
     radius = float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]]))
     points = np.vstack([points[0] - radius * out_dir, points])
     return Chain(points=points, slices=slices, stop_reason=outward.stop_reason), entry
+
+
+# The hand starts where the slice perimeter grows by this factor over _HAND_RISE_SPAN of the chain.
+_HAND_RISE = 1.15
+_HAND_RISE_SPAN = 0.08
+# The wrist is looked for over this part of the shoulder-to-fingertip chain: stylised hands run
+# from 20 % (mittens) to 45 % of it, a human's 33 % (Drillis & Contini).
+_WRIST_WINDOW = (0.5, 0.92)
+
+
+def _wrist_from_slices(arm: Chain) -> float | None:
+    """Arc length of the wrist: the narrow point where the slices start to widen into the hand.
+
+    The proportions of the hand differ too much between characters (mittens, claws, a human
+    hand) for one ratio; the slices show where it begins.  None where they show no widening.
+    """
+    arc = arm.arc_length()
+    length = arc[-1]
+    if len(arm.slices) < 6 or length <= 0:
+        return None
+    bary = np.array([sl.barycenter for sl in arm.slices])
+    at = arc[np.argmin(np.linalg.norm(arm.points[None] - bary[:, None], axis=2), axis=1)] / length
+    perimeter = np.array([np.linalg.norm(np.roll(sl.polygon, -1, axis=0) - sl.polygon, axis=1).sum() for sl in arm.slices])
+    # A 3-slice median: one slice grazing a cuff or a finger gap is not the hand.
+    padded = np.concatenate([perimeter[:1], perimeter, perimeter[-1:]])
+    smooth = np.median(np.stack([padded[:-2], padded[1:-1], padded[2:]]), axis=0)
+    ahead = np.searchsorted(at, at + _HAND_RISE_SPAN)
+    valid = (ahead < len(at)) & (at >= _WRIST_WINDOW[0]) & (at <= _WRIST_WINDOW[1])
+    if not valid.any():
+        return None
+    rise = np.where(valid, smooth[np.minimum(ahead, len(at) - 1)] / np.maximum(smooth, 1e-12), 0.0)
+    k = int(np.argmax(rise))
+    if rise[k] < _HAND_RISE:
+        return None
+    return float(at[k] * length)
 
 
 def _extend(points, target, direction, at_start, min_gap):
@@ -264,9 +303,27 @@ def _chain_at_height(points: np.ndarray, y: float) -> np.ndarray:
     return np.array([np.interp(y, ys, points[order, k]) for k in range(3)])
 
 
+def _core_depth(scene, sil, x, y) -> float:
+    """Middle of the thickest shell a frontal ray through (x, y) crosses.
+
+    The trunk, the neck and the head are the thickest thing along the ray: a chin in front of
+    the neck, a cape or a backpack behind the back are thinner shells and must not hold the
+    centre.  Hits pair up as enter/leave in front-to-back order.
+    """
+    z_front = sil.front[np.isfinite(sil.front)].max() + 1.0
+    ray, dist, _ = scene.all_hits(np.array([[x, y, z_front]]), np.array([[0.0, 0.0, -1.0]]))
+    if len(dist) < 2:
+        return sil.mid_depth(x, y)
+    z = z_front - dist
+    enter, leave = z[0 : len(z) - 1 : 2], z[1::2]
+    k = int(np.argmax(enter - leave))
+    return float(0.5 * (enter[k] + leave[k]))
+
+
 def _torso_depth(scene, sil, x, y) -> float:
-    """Depth of the body's centre at (x, y): the barycenter of a horizontal fan, else mid-depth."""
-    z0 = sil.mid_depth(x, y)
+    """Depth of the body's centre at (x, y): the barycenter of a horizontal fan from the middle of
+    the body's core, else that middle itself."""
+    z0 = _core_depth(scene, sil, x, y)
     sl = cast_slice(scene, np.array([x, y, z0]), np.array([0.0, 1.0, 0.0]), max_distance=0.25)
     if sl.hit_share < 0.85:
         return z0

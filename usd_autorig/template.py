@@ -100,6 +100,8 @@ class ArmRatios:
 
     elbow: float = UPPER_ARM / (UPPER_ARM + FOREARM + HAND)
     wrist: float = (UPPER_ARM + FOREARM) / (UPPER_ARM + FOREARM + HAND)
+    # Where the wrist is seen in the mesh, the elbow splits shoulder-to-wrist by this.
+    elbow_of_wrist: float = UPPER_ARM / (UPPER_ARM + FOREARM)
 
 
 @dataclass(frozen=True)
