@@ -166,25 +166,8 @@ USAGE_CASES = (
     "forward_parallel_to_up", "prim_not_found", "prim_not_a_path",
 )
 
-# The product's own bugs, each precisely reported; strict: they fail loudly once fixed.
-_LONG = ("read.open_stage puts USD's exception text (C++ function, source file and line) into the message and "
-         "nothing bounds the whole line: over 300 characters once the path is ~55+ characters")
-KNOWN_BUGS = {
-    "not_usd_text": _LONG,
-    "not_usd_binary": _LONG,
-    "png_named_usd": _LONG,
-    "truncated_usdc": _LONG,
-    "usda_syntax_error": _LONG,
-    "huge_point": "the height check bounds only the extent along up: one 1e30 point along forward makes "
-                  "silhouette.frontal_silhouette allocate an astronomic grid -> exit 4 'ValueError: Maximum allowed "
-                  "dimension exceeded' instead of exit 3",
-    "float32_limit_point": "a 3e38 point in a proxy mesh: numpy's 'RuntimeWarning: overflow encountered in cast' "
-                           "(raycast.py:36, vertices.astype(np.float32)) is printed on stderr before the error line",
-    "prim_not_a_path": "pipeline.rig_file calls stage.GetPrimAtPath(options.prim) before the path string is checked: "
-                       "USD prints 'Warning: ... Ill-formed SdfPath' on stderr (2 lines)",
-    "missing_sublayer": "read.open_stage lets USD print its composition Warning on stderr: 2+ lines",
-    "missing_reference": "read.open_stage lets USD print its composition Warning on stderr: 2+ lines",
-}
+# The product's own known bugs, each precisely reported; strict: they fail loudly once fixed.
+KNOWN_BUGS: dict[str, str] = {}
 
 
 def _maybe_xfail(name: str):
@@ -376,10 +359,6 @@ def test_hidden_and_proxy_meshes_are_bound_but_do_not_shape(tmp_path, example_us
     np.testing.assert_allclose(ours, plain.positions, atol=1e-6)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "write._rest_pose_check calls ComputeSkinnedPoints on every skinning target of the binding, including "
-    "BasisCurves/Points that inherit skel:skeleton from the SkelRoot but have no joint influences: TF_VERIFY "
-    "'_jointIndicesPrimvar' -> Tf.ErrorException -> exit 4 'USD refused an edit'"))
 @pytest.mark.parametrize("extra", ["hair_curves", "points"])
 def test_curves_and_points_beside_the_body_do_not_break_the_rig(extra, tmp_path, capfd):
     (tmp_path / "out").mkdir()
@@ -388,6 +367,14 @@ def test_curves_and_points_beside_the_body_do_not_break_the_rig(extra, tmp_path,
     code, _, err = main_inprocess([src, out], capfd)
     assert code == 0, err
     assert validate(str(out)) == []
+    # They follow the rig: bound rigidly to one joint.
+    stage = Usd.Stage.Open(str(out))
+    extras = [p for p in stage.Traverse() if p.IsA(UsdGeom.PointBased) and not p.IsA(UsdGeom.Mesh)]
+    assert extras
+    for prim in extras:
+        binding = UsdSkel.BindingAPI(prim)
+        assert binding.GetJointIndicesPrimvar().GetInterpolation() == UsdGeom.Tokens.constant
+        assert list(binding.GetJointWeightsPrimvar().Get()) == [1.0]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -402,8 +389,7 @@ _damage = st.one_of(
     st.tuples(st.just("xform"), _prim, st.sampled_from(["translate", "scale", "rotateXYZ", "transform"]),
               _vec3, st.integers(0, 9)),
     st.tuples(st.just("bad_points"), _mesh, st.lists(st.integers(0, 10_000), min_size=1, max_size=4),
-              # finite but absurd values (1e30, 3e38) are pinned by KNOWN_BUGS cases instead
-              st.sampled_from([float("nan"), float("inf"), -float("inf")])),
+              st.sampled_from([float("nan"), float("inf"), -float("inf"), 1e30, 3e38])),
     st.tuples(st.just("remove_faces"), _mesh, st.integers(0, 20_000), st.integers(1, 20_000), st.booleans()),
     st.tuples(st.just("shuffle_counts"), _mesh, st.integers(0, 99), st.sampled_from(["merge", "random", "permute"])),
     st.tuples(st.just("retype"), _prim, st.sampled_from(fb.DAMAGEABLE_ATTRS), st.sampled_from(sorted(fb.RETYPES))),

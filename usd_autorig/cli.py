@@ -72,17 +72,17 @@ def main(argv=None) -> int:
     except AutoRigError as exc:
         if verbose:
             traceback.print_exc()
-        print(f"usdautorig: error: {exc}", file=sys.stderr)
+        _error(f"usdautorig: error: {exc}")
         return exc.exit_code
     except KeyboardInterrupt:
-        print("usdautorig: interrupted; nothing was written", file=sys.stderr)
+        _error("usdautorig: interrupted; nothing was written")
         return 130
     except Exception as exc:  # never a bare traceback in a batch log
         if verbose:
             traceback.print_exc()
         first = " ".join(str(exc).split())[:200]
-        print(f"usdautorig: error: {args_input(argv)}: rigging failed on an input that looked riggable "
-              f"(internal error: {type(exc).__name__}: {first})", file=sys.stderr)
+        _error(f"usdautorig: error: {args_input(argv)}: rigging failed on an input that looked riggable "
+               f"(internal error: {type(exc).__name__}: {first})")
         return 4
     if len(results) > 1:
         print(f"usdautorig: {args.input} holds {len(results)} characters standing apart: rigging each under its own SkelRoot")
@@ -95,6 +95,17 @@ def main(argv=None) -> int:
             for note in report.notes:
                 print(f"  note: {note}")
     return 0
+
+
+# A batch log line stays readable: the file name leads, the rest is cut.
+MAX_LINE = 299
+
+
+def _error(line: str) -> None:
+    line = " ".join(line.split())
+    if len(line) > MAX_LINE:
+        line = line[: MAX_LINE - 3] + "..."
+    print(line, file=sys.stderr)
 
 
 def args_input(argv) -> str:

@@ -6,10 +6,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from pxr import Usd
+from pxr import Sdf, Usd
 
 from . import bodymap, frame, joints, read, silhouette, skeleton
-from .errors import AutoRigError, InputError, RigFailure
+from .errors import AutoRigError, InputError, NotHumanoidError, RigFailure, UsageError
 from .raycast import RayScene
 
 
@@ -35,6 +35,9 @@ class Rig:
 # A character's height in metres must lie in this range; outside it the file's units are wrong.
 MIN_HEIGHT_M = 1e-3
 MAX_HEIGHT_M = 1e4
+# Widest sideways (or front to back) spread of a standing humanoid, in heights: a T-pose spans
+# about 1, a character holding a long spear out 2.
+MAX_SPREAD = 4.0
 
 
 def rig(stage: Usd.Stage, options: RigOptions | None = None) -> Rig:
@@ -81,7 +84,13 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     local = fr.to_local(character.vertices)
     used = np.unique(shaping)
     lo, hi = local[used].min(axis=0), local[used].max(axis=0)
-    scene = RayScene(local, shaping)
+    if max(hi[0] - lo[0], hi[2] - lo[2]) > MAX_SPREAD:
+        raise NotHumanoidError(f"{where}: not a humanoid: the meshes spread {max(hi[0] - lo[0], hi[2] - lo[2]):.3g} "
+                               f"times the height sideways (a standing character spreads at most {MAX_SPREAD:g})")
+    # The scene holds only the shaping geometry: hidden and proxy parts may lie anywhere.
+    remap = np.full(len(local), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    scene = RayScene(local[used], remap[shaping])
     sil = silhouette.frontal_silhouette(scene, lo, hi)
     bmap = placement = None
     try:
@@ -131,6 +140,8 @@ def rig_file(input_path: str, output_path: str, options: RigOptions | None = Non
     options = options or RigOptions()
     write.check_output_path(input_path, output_path, flatten)
     stage = read.open_stage(input_path)
+    if options.prim is not None and not Sdf.Path.IsValidPathString(options.prim):
+        raise UsageError(f"{input_path}: --prim {options.prim!r} is not a valid prim path")
     root = stage.GetPrimAtPath(options.prim) if options.prim else stage.GetPseudoRoot()
     if root and not replace:
         for prim in Usd.PrimRange(root, Usd.TraverseInstanceProxies()):

@@ -18,6 +18,8 @@ from .errors import InputError, UsageError
 # Below this many points a prim cannot be a character part worth binding on its own; a whole stage
 # below it is refused (issue: "a handful of points").
 MIN_CHARACTER_POINTS = 8
+# Coordinates past this are garbage (a light year in millimetres is 1e19): refused, not raycast.
+MAX_COORDINATE = 1e20
 
 
 @dataclass(frozen=True)
@@ -66,17 +68,25 @@ def open_stage(path: str) -> Usd.Stage:
         raise UsageError(f"{path}: is a directory, not a USD file")
     if os.path.getsize(path) == 0:
         raise InputError(f"{path}: empty file")
-    delegate = _ErrorCollector()
+    # USD reports through its diagnostic system (printed to stderr); collect instead, so that
+    # a refusal is one line of ours.
+    from pxr import UsdUtils
+
+    diagnostics = UsdUtils.CoalescingDiagnosticDelegate()
+    stage = None
     try:
-        with delegate:
-            stage = Usd.Stage.Open(path, Usd.Stage.LoadAll)
+        stage = Usd.Stage.Open(path, Usd.Stage.LoadAll)
     except Tf.ErrorException as exc:
-        raise InputError(f"{path}: not a readable USD file ({_first_line(exc)})") from None
+        reason = _tf_commentary(exc) or _diagnostic_text(diagnostics)
+        raise InputError(f"{path}: not a readable USD file ({reason})") from None
+    finally:
+        said = _diagnostic_text(diagnostics)
+        del diagnostics
     if stage is None:
-        raise InputError(f"{path}: not a readable USD file")
-    problems = [str(e) for e in _composition_errors(stage)] + delegate.messages
-    if problems:
-        raise InputError(f"{path}: composition errors: {_first_line(problems[0])}")
+        raise InputError(f"{path}: not a readable USD file ({said})")
+    problems = [str(e) for e in _composition_errors(stage)]
+    if problems or said:
+        raise InputError(f"{path}: composition errors: {_first_line(problems[0] if problems else said)}")
     return stage
 
 
@@ -150,6 +160,8 @@ def _read_mesh(prim: Usd.Prim, timecode, xform_cache, source: str) -> MeshPart |
     if not np.isfinite(points).all():
         bad = int((~np.isfinite(points).all(axis=1)).sum())
         raise InputError(f"{where}: {bad} point(s) are NaN or infinite")
+    if np.abs(points).max() > MAX_COORDINATE:
+        raise InputError(f"{where}: points reach {np.abs(points).max():.3g}, beyond any real geometry ({MAX_COORDINATE:g})")
     if len(counts) == 0:
         raise InputError(f"{where}: mesh has points but no faces")
     if (counts < 3).any():
@@ -169,7 +181,7 @@ def _read_mesh(prim: Usd.Prim, timecode, xform_cache, source: str) -> MeshPart |
     if not np.isfinite(matrix).all() or abs(np.linalg.det(matrix[:3, :3])) < 1e-300:
         raise InputError(f"{where}: its world transform is singular or not finite")
     world = points @ matrix[:3, :3] + matrix[3, :3]
-    if not np.isfinite(world).all():
+    if not np.isfinite(world).all() or np.abs(world).max() > MAX_COORDINATE:
         raise InputError(f"{where}: points overflow once transformed to world space")
     area = triangle_areas(world, triangles)
     if not (area > 0).any():
@@ -210,28 +222,32 @@ def _composition_errors(stage: Usd.Stage) -> list:
     return list(getter()) if getter is not None else []
 
 
+def _diagnostic_text(delegate) -> str:
+    """The first USD diagnostic's own words (no C++ function or file:line), or ''."""
+    for item in delegate.TakeUncoalescedDiagnostics():
+        text = item.commentary if hasattr(item, "commentary") else str(item)
+        if text:
+            return _first_line(text)
+    return ""
+
+
+def _tf_commentary(exc) -> str:
+    """USD's reason from a Tf.ErrorException, without the C++ location prefix."""
+    text = " ".join(str(exc).split())
+    for marker in ("Error in ", "Coding Error in ", "Runtime Error in "):
+        if marker in text and " -- " in text:
+            text = text.split(" -- ", 1)[1]
+    # pxr also adds "(in 'Func' at line N of 'file')" clauses: drop them.
+    import re
+
+    text = re.sub(r"\(in '[^']*' at line \d+ of '[^']*'\)", "", text)
+    text = re.sub(r"\s+", " ", text).strip(" -:")
+    return _first_line(text)
+
+
 def _first_line(value) -> str:
     text = " ".join(str(value).split())
-    return text[:200]
-
-
-class _ErrorCollector:
-    """Collects Tf errors and warnings that USD reports while opening (unresolved layers, ...)."""
-
-    def __init__(self):
-        self.messages: list[str] = []
-        self._mark = None
-
-    def __enter__(self):
-        self._mark = Tf.Error.Mark()
-        self._mark.SetMark()
-        return self
-
-    def __exit__(self, *exc):
-        if self._mark is not None and not self._mark.IsClean():
-            self.messages.extend(e.commentary for e in self._mark.GetErrors())
-            self._mark.Clear()
-        return False
+    return text if len(text) <= 160 else text[:157] + "..."
 
 
 # Parts closer than this (fraction of the stage's height) belong to one body: the gaps between a

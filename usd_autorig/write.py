@@ -231,7 +231,47 @@ def _author_rig(work, character, skeleton, indices, values, flatten, replace, tc
         sl = character.part_slice(i)
         bind = snapshot[path] @ np.linalg.inv(skel_world)
         _bind_mesh(work.GetPrimAtPath(path), skel_path, indices[sl], values[sl], bind, len(skeleton.names), output_path)
+    _bind_rigid_extras(work, skel_root_path, skel_path, set(paths), skeleton, skel_world, tc, notes, output_path)
     return skel_root_path, skel_path, paths, notes
+
+
+def _bind_rigid_extras(work, skel_root_path, skel_path, bound, skeleton, skel_world, tc, notes, where) -> None:
+    """Curves and points under the SkelRoot (hair, fur guides, particles) follow the nearest bone
+    rigidly: they inherit the skeleton binding anyway, and left without influences UsdSkel cannot
+    skin them (and they would stay behind when the character moves)."""
+    xcache = UsdGeom.XformCache(tc)
+    starts, ends, owner = _bones(skeleton)
+    for prim in Usd.PrimRange(work.GetPrimAtPath(skel_root_path), Usd.TraverseInstanceProxies()):
+        if prim.GetPath() in bound or not prim.IsA(UsdGeom.PointBased) or prim.IsA(UsdGeom.Mesh):
+            continue
+        points = UsdGeom.PointBased(prim).GetPointsAttr().Get(tc)
+        if not points:
+            continue
+        world = _np(xcache.GetLocalToWorldTransform(prim))
+        local = np.asarray(points, dtype=np.float64)
+        if not np.isfinite(local).all():
+            raise UsageError(f"{where}: {prim.GetPath()}: points are NaN or infinite")
+        center = (local @ world[:3, :3] + world[3, :3]).mean(axis=0)
+        joint = int(owner[np.argmin(_segment_distance(center, starts, ends))])
+        binding = UsdSkel.BindingAPI.Apply(prim)
+        binding.CreateSkeletonRel().SetTargets([skel_path])
+        binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([joint]))
+        binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
+        binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d((world @ np.linalg.inv(skel_world)).tolist()))
+        notes.append(f"bound {prim.GetPath()} rigidly to {skeleton.names[joint]}")
+
+
+def _bones(skeleton: Skeleton):
+    """World-space bone segments (joint -> child), each owned by its parent joint."""
+    pairs = [(p, j) for j, p in enumerate(skeleton.parents) if p >= 0 and not skeleton.names[j].endswith("_End")]
+    owner = np.array([p for p, _ in pairs])
+    return skeleton.positions[owner], skeleton.positions[[j for _, j in pairs]], owner
+
+
+def _segment_distance(point, starts, ends):
+    seg = ends - starts
+    t = np.clip(((point - starts) * seg).sum(axis=1) / np.maximum((seg * seg).sum(axis=1), 1e-300), 0.0, 1.0)
+    return np.linalg.norm(starts + t[:, None] * seg - point, axis=1)
 
 
 def _check_rig_data(character: CharacterMesh, skeleton: Skeleton, weights, where: str):
@@ -620,6 +660,8 @@ def _rest_pose_check(stage, tc, height: float | None, up_axis: str | None = None
             for target in binding.GetSkinningTargets():
                 mesh = target.GetPrim()
                 reached.add(mesh.GetPath())
+                if not target.HasJointInfluences():
+                    continue  # inherits the skeleton but holds no weights: UsdSkel leaves it be
                 points = UsdGeom.PointBased(mesh).GetPointsAttr().Get(tc)
                 if not points:
                     continue
