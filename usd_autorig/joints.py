@@ -44,7 +44,7 @@ class Placement:
     notes: tuple[str, ...] = field(default=())
 
 
-def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap, where: str = "") -> Placement:
+def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap) -> Placement:
     joints: dict[str, np.ndarray] = {}
     chains: dict[str, Chain] = {}
     landmarks: dict[str, np.ndarray] = {}
@@ -77,7 +77,9 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap, where: str = "
         joints[f"{prefix}Toe_End"] = toe_end
 
     hips = 0.5 * (joints["LeftUpLeg"] + joints["RightUpLeg"])
-    hips[2] = _torso_depth(scene, sil, hips[0], hips[1])
+    # Its depth read just above the crotch, inside the pelvis (at the crotch the ray may pass
+    # through the gap between the legs).
+    hips[2] = _torso_depth(scene, sil, hips[0], hips[1] + 4 * sil.spacing)
     joints["Hips"] = hips
 
     neck_y, head_y, neck_x, head_x = _neck_band(sil, bmap)
@@ -100,7 +102,7 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap, where: str = "
 
     positions = np.array([joints[name] for name in template.JOINT_NAMES])
     if not np.isfinite(positions).all():
-        raise RigFailure(f"{where}: a joint came out undefined (internal error)")
+        raise RigFailure("a joint came out undefined (internal error)")
     return Placement(positions=positions, chains=chains, landmarks=landmarks, notes=tuple(notes))
 
 
@@ -313,7 +315,11 @@ def _core_depth(scene, sil, x, y) -> float:
     z_front = sil.front[np.isfinite(sil.front)].max() + 1.0
     ray, dist, _ = scene.all_hits(np.array([[x, y, z_front]]), np.array([[0.0, 0.0, -1.0]]))
     if len(dist) < 2:
-        return sil.mid_depth(x, y)
+        # Nothing solid along this ray (a gap, a lone sheet): the body's depth nearby.
+        r, c = int(np.clip(sil.row(y), 0, sil.shape[0] - 1)), int(np.clip(sil.col(x), 0, sil.shape[1] - 1))
+        mids = sil.shell[max(r - 3, 0) : r + 4, max(c - 3, 0) : c + 4].mean(axis=-1)
+        mids = mids[np.isfinite(mids)]
+        return float(np.median(mids)) if len(mids) else float(np.nanmedian(sil.front))
     z = z_front - dist
     enter, leave = z[0 : len(z) - 1 : 2], z[1::2]
     k = int(np.argmax(enter - leave))

@@ -99,7 +99,7 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
         except AutoRigError as exc:
             raise type(exc)(f"{where}: not a humanoid: {exc}") from None
         try:
-            placement = joints.place_joints(scene, sil, bmap, where)
+            placement = joints.place_joints(scene, sil, bmap)
         except AutoRigError as exc:
             raise type(exc)(f"{where}: {exc}") from None
     finally:
