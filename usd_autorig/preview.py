@@ -29,6 +29,16 @@ def debug_images(directory: str, sil, bmap, placement, vertices, faces) -> list[
     img = _mask_image(sil.mask)
     paths.append(_save(img, directory, "1_silhouette.png"))
     if bmap is None:
+        # The body map failed: its outline still shows what the walk had to work with.
+        from .bodymap import outline
+
+        view = _View(sil, axes=(0, 1))
+        img = view.canvas(_mask_image(sil.mask, colour=_MESH))
+        try:
+            view.polyline(ImageDraw.Draw(img), outline(sil), (120, 120, 120), closed=True)
+        except Exception:  # an empty silhouette has no outline; the picture stays plain
+            pass
+        paths.append(_save(img, directory, "2_bodymap.png"))
         return paths
 
     view = _View(sil, axes=(0, 1))
