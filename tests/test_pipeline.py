@@ -82,3 +82,20 @@ def test_a_box_is_not_a_humanoid(tmp_path):
     stage.GetRootLayer().Save()
     with pytest.raises(NotHumanoidError):
         rig(open_stage(str(path)), RigOptions(weights=False))
+
+
+def test_every_shared_character_writes_a_valid_rig(shared_assets, tmp_path):
+    """The whole step on real characters: validators clean, UsdSkel's rest pose on the mesh."""
+    from usd_autorig.pipeline import rig_file
+    from usd_autorig.write import rest_pose_error, validate
+
+    problems = {}
+    for joints_path in sorted(shared_assets.glob("*.joints.json")):
+        name = joints_path.name[: -len(".joints.json")]
+        out = tmp_path / f"{name}_rig.usdc"
+        rig_file(str(shared_assets / f"{name}.usda"), str(out))
+        errors = validate(str(out))
+        error = rest_pose_error(str(out))
+        if errors or error > 1e-4:
+            problems[name] = (errors[:3], error)
+    assert not problems, problems
