@@ -6,6 +6,37 @@ head.  On it: the hand tips (the lateral extremes), the feet (the lowest points 
 the two *side paths* (foot -> hand tip along the body's outer side; where a side path stops
 climbing and turns out along the underside of the arm is the armpit).  The paper leaves these
 searches open; each is defined below where it is made.
+
+Arms against the body.  Where an arm hangs close to the body, the front silhouette shows no gap
+between them: the side path never turns out (no armpit), or turns out only under a hand that hangs
+free below the contact (an "arm" a fist long).  The outline cannot separate them; the depth of the
+frontal grid can, so the body map cuts the silhouette along the seam between arm and body and
+walks it again:
+
+* Evidence (``silhouette.depth_seams``): inside the silhouette, the first solid shell's depth
+  steps between horizontal neighbours, or dips into a narrow valley, by more than a smooth surface
+  can away from its rim.
+* Where: a seam is only looked for from where an arm's seam must begin.  On a side with no armpit:
+  at the side path's turns (the notch under a hand hanging free), else wherever a depth seam meets
+  the outline (a hand reaching the floor beside the foot).  On a side whose outline arm is only the
+  end of an arm (``_arm_end_only``: short, its two edges diverging): at that armpit.  Faces, belts,
+  coats and armour make depth seams too; they are never followed from anywhere else.
+* How (``_arm_seams``): one dynamic programme over the rows per side: the smooth curve up from a
+  start, inside the silhouette and on its own side of the body, coming nearer the body's middle and
+  never turning out again once it has, that runs on depth seams for the longest stretch (at least
+  ``_SEAM_SUPPORT`` of it).  Where the seams stop, the contact ends: that top is the armpit.
+* Check (``_arm_at``): the seam is cut as a one-pixel slit open to the gap it starts from, and the
+  walk made again must find, from the slit's top, a whole arm: a hand tip ``_MIN_ARM_REACH`` away,
+  the seam along the arm's long axis (within 45 degrees; the root of a T-pose arm shows the torso's
+  side as a seam across the arm), and, for an arm that showed no armpit at all, a hand hanging
+  down to the hip.  Otherwise the cut is undone.
+* The cut stays in ``sil.mask`` (in place), so that the joints see the arm apart from the torso.
+
+Not chosen: cutting the silhouette along every steep depth edge tears chibi faces, helmets and
+armour apart (the head or the torso comes off as its own blob); a side view shows a hanging arm in
+front of the torso, never beside it; clustering each row's depths finds as many layers as a coat
+has, with nothing to say which one is the arm.  A seam followed from where an arm must begin, and
+kept only when the walk then finds an arm, uses a depth edge only where it means one.
 """
 
 from __future__ import annotations
@@ -13,10 +44,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 from skimage import measure
 
 from .errors import NotHumanoidError
-from .silhouette import Silhouette, row_runs
+from .silhouette import Silhouette, depth_seams, row_runs
 
 # Arc length (fraction of height) over which the outline's heading is read: longer than a belt or
 # a hem jog, shorter than a forearm.
@@ -67,15 +99,68 @@ def body_map(sil: Silhouette, where: str = "") -> BodyMap:
 
     The walk starts from the crotch, not from the body's lateral extremes, so that it holds for
     any arm pose from T to arms hanging down: hands may hang lower or reach further out than
-    anything else.
+    anything else.  Where an arm lies against the body, the seam between them is found in depth
+    and cut into ``sil.mask`` (in place: the joints must see the arm apart from the torso), and the
+    walk is made again (see the module's docstring).
     """
+    walk = _walk(sil)
+    crotch_y = walk.path[walk.i_crotch][1]
+    evidence = depth_seams(sil)
+    arms, notes = {}, []
+    for side in SIDES:
+        sign = SIGN[side]
+        arm, turns = _outline_arm(walk.side_path[side], sign, crotch_y)
+        if arm is not None:
+            arms[side] = arm
+            if not _arm_end_only(walk.side_path[side], arm, sign):
+                continue
+            # Only the end of an arm shows: does the arm go on above the armpit, against the body?
+            tiers = [[arm[0]]]
+        else:
+            # No arm shows at all: it lies against the body from the shoulder down, and its seam
+            # starts at a turn of the side path (the notch under a hand hanging free), else
+            # wherever a depth seam meets the outline (a hand that reaches the floor).
+            tiers = [turns, _touches(sil, walk.side_path[side], evidence)]
+        freed = _free_arm(sil, walk, evidence, tiers, side, crotch_y, hanging=arm is None)
+        if freed is not None:
+            (arms[side], walk), seam_start = freed[:2], freed[2]
+            notes.append(f"{side} arm cut free of the body along a depth seam from height "
+                         f"{seam_start[1]:.2f} up to the armpit at {arms[side][0][1]:.2f}")
+    for side in SIDES:
+        if side not in arms:
+            raise NotHumanoidError(f"no armpit on the character's {side} side: the arm is not clear of the body, "
+                                   "and no seam in depth parts it from the body")
+    path = walk.path
+    return BodyMap(
+        outline=path,
+        center_x=walk.center_x,
+        top=path[0],
+        crotch=path[walk.i_crotch],
+        hand={side: arms[side][1] for side in SIDES},
+        foot={"left": path[walk.i_foot["left"]], "right": path[walk.i_foot["right"]]},
+        armpit={side: arms[side][0] for side in SIDES},
+        arch=path[walk.i_foot["right"] : walk.i_foot["left"] + 1],
+        side_path=walk.side_path,
+        notes=tuple(notes),
+    )
+
+
+@dataclass(frozen=True)
+class _Walk:
+    path: np.ndarray  # the outline from the head top
+    center_x: float
+    i_crotch: int
+    i_foot: dict
+    side_path: dict
+
+
+def _walk(sil: Silhouette) -> _Walk:
     path = outline(sil)
     top_y = path[:, 1].max()
     # The head top: the middle of the outline's highest plateau.
     top_idx = np.flatnonzero(path[:, 1] >= top_y - 0.5 * sil.spacing)
     start = int(top_idx[len(top_idx) // 2])
     path = np.roll(path, -start, axis=0)
-    n = len(path)
     rows, cols = np.nonzero(sil.mask)
     center_x = float(np.median(sil.xy(rows, cols)[:, 0]))
 
@@ -87,30 +172,8 @@ def body_map(sil: Silhouette, where: str = "") -> BodyMap:
     i_foot_r = _foot(path, i_crotch, -1, crotch[1], sil.spacing)
     if i_foot_l is None or i_foot_r is None:
         raise NotHumanoidError("the crotch arch does not come down to two feet")
-    arch = path[i_foot_r : i_foot_l + 1]
     side_path = {"left": np.vstack([path[i_foot_l:], path[:1]]), "right": path[: i_foot_r + 1][::-1]}
-    armpit, hand = {}, {}
-    for side in SIDES:
-        # The first turn out of the side path that leads along a whole arm: a rib, a belt buckle
-        # or a hip plate turns out too, but comes back within a few centimetres.
-        for i_armpit, point in _armpits(side_path[side], SIGN[side], crotch[1]):
-            tip = _hand(side_path[side], i_armpit, SIGN[side])
-            if np.linalg.norm(tip - point) >= _MIN_ARM_REACH:
-                armpit[side], hand[side] = point, tip
-                break
-        else:
-            raise NotHumanoidError(f"no armpit on the character's {side} side: the arm is not clear of the body")
-    return BodyMap(
-        outline=path,
-        center_x=center_x,
-        top=path[0],
-        crotch=crotch,
-        hand=hand,
-        foot={"left": path[i_foot_l], "right": path[i_foot_r]},
-        armpit=armpit,
-        arch=arch,
-        side_path=side_path,
-    )
+    return _Walk(path, center_x, i_crotch, {"left": i_foot_l, "right": i_foot_r}, side_path)
 
 
 # From the armpit to the hand tip, at least (fraction of height; a chibi's arm measures 0.2).
@@ -185,12 +248,18 @@ def _climb(path: np.ndarray, i: int, slack: float) -> int:
 
 def _foot(path: np.ndarray, i_crotch: int, direction: int, crotch_y: float, spacing: float) -> int | None:
     """Walking from the crotch down the inside of a leg: the lowest point before the walk climbs
-    back above the crotch (up the outside of that leg)."""
+    back up (the outside of that leg).
+
+    Back up is higher than the lowest point so far by the crotch's least height: a hand hanging
+    beside the leg may reach lower than the foot, but the walk climbs the outside of the leg
+    before it comes down to the hand.
+    """
     n = len(path)
     order = (i_crotch + direction * np.arange(1, n)) % n
     y = path[order, 1]
     # Well above: the arch itself may wander a few pixels over the crotch point (a codpiece).
-    back_up = np.flatnonzero(y > crotch_y + _MIN_CROTCH)
+    lowest_so_far = np.minimum(np.minimum.accumulate(y), crotch_y)
+    back_up = np.flatnonzero(y > lowest_so_far + _MIN_CROTCH)
     if len(back_up) == 0 or back_up[0] == 0:
         return None
     stretch = y[: back_up[0]]
@@ -200,17 +269,40 @@ def _foot(path: np.ndarray, i_crotch: int, direction: int, crotch_y: float, spac
     return int(order[lowest[len(lowest) // 2]])
 
 
+def _outline_arm(side: np.ndarray, sign: float, crotch_y: float):
+    """The armpit and hand tip the outline shows, or None; and every turn out of the side path,
+    at any height (where the seam of an arm lying against the body may start).
+
+    The armpit is the first turn out of the side path that leads along a whole arm: a rib, a belt
+    buckle or a hip plate turns out too, but comes back within a few centimetres.
+    """
+    turns = [point for _, point in _armpits(side, sign, -np.inf)]
+    for i_armpit, point in _armpits(side, sign, crotch_y):
+        tip = _hand(side, i_armpit, sign)
+        if np.linalg.norm(tip - point) >= _MIN_ARM_REACH:
+            return (point, tip), turns
+    return None, turns
+
+
 def _hand(side: np.ndarray, i_armpit: int, sign: float) -> np.ndarray:
     """The arm's far end: of the outline loop from the armpit around the arm and back over the
     shoulder, the point farthest from the armpit (the tip in a T, the lowest point hanging down)."""
+    loop = _arm_loop(side, i_armpit, sign)
+    if len(loop) == 0:
+        return side[i_armpit]
+    return loop[int(np.argmax(np.linalg.norm(loop - side[i_armpit], axis=1)))]
+
+
+def _arm_loop(side: np.ndarray, i_armpit: int, sign: float) -> np.ndarray:
+    """The outline from the armpit around the arm and back over the shoulder, up to the arm's
+    thickness above the armpit."""
     armpit = side[i_armpit]
     rest = side[i_armpit:]
     back = np.flatnonzero((sign * (rest[:, 0] - armpit[0]) <= 0) & (rest[:, 1] > armpit[1]))
     loop = rest[: back[0]] if len(back) else rest
     # From T to hanging down, the hand is never above the armpit by more than the arm is thick;
     # a chibi head wider than the shoulders must not be taken for it.
-    loop = loop[loop[:, 1] <= armpit[1] + _HAND_ABOVE_ARMPIT]
-    return loop[int(np.argmax(np.linalg.norm(loop - armpit, axis=1)))]
+    return loop[loop[:, 1] <= armpit[1] + _HAND_ABOVE_ARMPIT]
 
 
 def _lowest(y: np.ndarray) -> int:
@@ -240,6 +332,245 @@ def _armpits(side: np.ndarray, sign: float, crotch_y: float):
         ahead = min(int(np.searchsorted(arc, arc[i] + _HEADING_WINDOW)), len(side) - 1)
         k = int(i) + int(np.argmax(side[i : ahead + 1, 1]))
         yield k, side[k]
+
+
+# How the seam between an arm and the body may run up from its lower end: per row of pixels, this
+# many columns toward the body's middle (2: an arm 27 degrees below horizontal; -1: a forearm tilted
+# 45 degrees out), changing by at most one column from row to row (the seam is a smooth curve).
+# Going up an arm that hangs from the shoulder, its inner edge comes nearer the body's middle; a
+# seam that turns out again runs over the top of the shoulder or round the head: a step out costs
+# more than a row on a depth seam gains, and once the seam has turned in it never turns out again.
+_SEAM_STEPS = np.array([2, 1, 0, -1])
+_SEAM_STEP_COST = np.array([0.0, 0.0, 0.0, 0.5])
+# A seam is looked for up to this far (fraction of height: an adult's whole arm is 0.44).
+_SEAM_REACH = 0.45
+# A seam must be at least this long (fraction of height: a chibi's arm is 0.06 thick; a contact
+# shorter than that is a touch, not an arm lying along the body) ...
+_SEAM_MIN = 0.05
+# ... and run on depth seams along this share of it, at least (the rest: where the parts are flush).
+_SEAM_SUPPORT = 0.6
+# The outline shows a whole arm when armpit and hand tip are this far apart (fraction of height: a
+# chibi's whole arm, shoulder to finger tip, is 0.2 to 0.25, an adult's 0.44); closer, it may show
+# only the end of an arm whose upper part lies against the body.
+_WHOLE_ARM = 0.24
+# Degrees by which a limb's two edges may diverge: more, and it is no whole limb.
+_EDGES_DIVERGE = 35.0
+# A seam runs along the arm (within 45 degrees of its long axis), not across it: a T-pose arm's
+# root shows the torso's side as a seam too.
+_SEAM_ALONG_ARM = np.cos(np.radians(45.0))
+# At most this many seams per side are cut to see whether they free an arm.
+_SEAM_TRIALS = 6
+# Past its first rows the seam stays this many pixels inside the silhouette: the cut opens to the
+# outside only where it starts, and the arm stays joined to the body at the shoulder.
+_SEAM_INSET = 3
+
+
+def _arm_end_only(side: np.ndarray, arm, sign: float) -> bool:
+    """Whether the outline's arm may be only the end of an arm whose upper part lies against the
+    body: it is short (``_WHOLE_ARM``), and its two edges diverge (``_EDGES_DIVERGE``).
+
+    A whole limb's underside (armpit -> tip) and top run nearly parallel, its width changing
+    slowly; the end of an arm sticking out below a contact has an underside as steep as the
+    contact's bottom allows and a top as steep as the arm.
+    """
+    armpit, tip = arm
+    reach = np.linalg.norm(tip - armpit)
+    if reach >= _WHOLE_ARM:
+        return False
+    i_tip = int(np.argmin(np.linalg.norm(side - tip, axis=1)))
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(side[i_tip:], axis=0), axis=1))])
+    top = side[i_tip + min(int(np.searchsorted(arc, 0.75 * reach)), len(arc) - 1)]
+
+    def below_horizontal(v):  # degrees, for a direction out toward the hand
+        return np.degrees(np.arctan2(-v[1], sign * v[0]))
+
+    return below_horizontal(tip - top) - below_horizontal(tip - armpit) > _EDGES_DIVERGE
+
+
+def _free_arm(sil: Silhouette, walk: _Walk, evidence: np.ndarray, tiers, side: str, crotch_y: float, hanging: bool):
+    """Cut the first seam up from the starts (tier by tier) that frees an arm.
+
+    Returns ((armpit, tip), the walk of the cut silhouette, the seam's lower end) with the cut
+    left in ``sil.mask``; or None, the mask unchanged.
+    """
+    sign = SIGN[side]
+    for starts in tiers:  # two at most
+        for seam in _seams(sil, evidence, starts, sign, crotch_y, walk.center_x):  # a few
+            kept = sil.mask.copy()
+            _cut(sil.mask, seam)
+            try:
+                cut_walk = _walk(sil)
+                freed = _arm_at(sil, cut_walk.side_path[side], seam, sign)
+            except NotHumanoidError:
+                freed = None
+            if freed is not None and hanging and freed[1][1] > crotch_y + _ARMPIT_ABOVE_CROTCH:
+                freed = None  # an arm against the body from the shoulder down hangs to the hip
+            if freed is not None:
+                return freed, cut_walk, sil.xy(seam[0][0], seam[1][0])
+            sil.mask[...] = kept
+    return None
+
+
+def _touches(sil: Silhouette, side: np.ndarray, evidence: np.ndarray) -> list:
+    """Points of the side path where a depth seam meets the outline, one per meeting."""
+    near = ndimage.binary_dilation(evidence, structure=np.ones((3, 3)))
+    r = np.clip(sil.row(side[:, 1]), 0, sil.shape[0] - 1)
+    c = np.clip(sil.col(side[:, 0]), 0, sil.shape[1] - 1)
+    hit = np.concatenate([[False], near[r, c], [False]]).astype(np.int8)
+    edges = np.flatnonzero(np.diff(hit)).reshape(-1, 2)
+    return [side[(a + b - 1) // 2] for a, b in edges]
+
+
+def _seams(sil: Silhouette, evidence: np.ndarray, starts, sign: float, crotch_y: float, center_x: float) -> list:
+    """The seams up from ``starts`` that end above the crotch, one per top (from its highest start:
+    seams from lower starts that run into the same seam only add a cut along the leg), lowest
+    first."""
+    by_top = {}
+    for seam in _arm_seams(sil, evidence, starts, sign, center_x):
+        if _seam_top(sil, seam)[1] <= crotch_y + _ARMPIT_ABOVE_CROTCH:
+            continue
+        top = (int(seam[0][-1]) // 3, int(seam[1][-1]) // 3)
+        if top not in by_top or seam[0][0] > by_top[top][0][0]:
+            by_top[top] = seam
+    return sorted(by_top.values(), key=lambda seam: seam[0][0])[:_SEAM_TRIALS]
+
+
+def _arm_seams(sil: Silhouette, evidence: np.ndarray, starts, sign: float, center_x: float) -> list:
+    """The seams between an arm and the body that run up from ``starts``: per start, its best seam
+    as (rows, cols), if it has one.
+
+    One dynamic programme over the rows, from every start at once (each state remembers its
+    start): the smooth curve (``_SEAM_STEPS``) inside the silhouette and on its own side of the
+    body that runs on depth seams (``evidence``) for the longest stretch, each row off them counted
+    against it.  A seam ends where the depth seams stop: the top of the contact, the armpit.
+    """
+    h, w = sil.shape
+    if len(starts) == 0:
+        return []
+    pts = np.asarray(starts, dtype=float).reshape(-1, 2)
+    r0 = np.clip(sil.row(pts[:, 1]), 0, h - 1)
+    c0 = np.clip(sil.col(pts[:, 0]), 0, w - 1)
+    reach = int(_SEAM_REACH / sil.spacing)
+    first, last = int(r0.min()), int(min(h - 1, r0.max() + reach))
+    steps = (-sign * _SEAM_STEPS).astype(int)  # columns per row, toward the middle first
+    k = len(steps)
+    inward = _SEAM_STEPS > 0
+    inset = ndimage.distance_transform_cdt(sil.mask, metric="chessboard") >= _SEAM_INSET
+    # An arm's seam stays on its own side of the body.
+    inset &= (sign * (sil.x0 + np.arange(w) * sil.spacing - center_x) > 0)[None, :]
+    # State: the last step, and whether the seam has turned toward the middle yet (after that it
+    # never turns out again: going up, a seam that turns out runs round a shoulder or a head).
+    value = np.full((2, k, w), -np.inf)
+    origin = np.full((2, k, w), -1)
+    came = np.full((last - first + 1, 2, k, w), -1, dtype=np.int8)  # previous state, turned * k + step
+    best = np.zeros(len(pts))
+    best_at = [None] * len(pts)
+    for r in range(first, last + 1):  # rows of pixels, two hundred at most
+        if r > first:
+            gain = np.where(evidence[r], 1.0 - _SEAM_SUPPORT, -_SEAM_SUPPORT)
+            new = np.full((2, k, w), -np.inf)
+            new_origin = np.full((2, k, w), -1)
+            for t in range(2):
+                for j in range(k):
+                    if t == 1 and _SEAM_STEPS[j] < 0:
+                        continue
+                    for tp in range(t + 1):
+                        if tp == 0 and bool(inward[j]) != (t == 1):
+                            continue  # turned is set by the first step toward the middle
+                        for p in range(max(j - 1, 0), min(j + 2, k)):
+                            moved = _shift_cols(value[tp, p], steps[j])
+                            better = moved > new[t, j]
+                            new[t, j][better] = moved[better]
+                            new_origin[t, j][better] = _shift_cols(origin[tp, p], steps[j], -1)[better]
+                            came[r - first, t, j][better] = tp * k + p
+                    new[t, j] += gain - _SEAM_STEP_COST[j]
+            since = r - r0[np.maximum(new_origin, 0)]
+            allowed = sil.mask[r][None, None, :] & (inset[r][None, None, :] | (since <= _SEAM_INSET))
+            allowed &= (new_origin >= 0) & (since <= reach)
+            value = np.where(allowed, new, -np.inf)
+            origin = np.where(allowed, new_origin, -1)
+        for n in np.flatnonzero(r0 == r):  # the starts on this row
+            cols = slice(max(c0[n] - 1, 0), c0[n] + 2)
+            fresh = value[0, :, cols] < 0.0
+            value[0, :, cols][fresh] = 0.0
+            origin[0, :, cols][fresh] = n
+            came[r - first, 0, :, cols][fresh] = -1
+        live = np.flatnonzero((origin.ravel() >= 0) & (value.ravel() > 0))
+        if len(live):
+            order = live[np.lexsort((value.ravel()[live], origin.ravel()[live]))]
+            ids = origin.ravel()[order]
+            tops = order[np.r_[ids[1:] != ids[:-1], True]]
+            for cell in tops:  # at most one per start
+                n = origin.ravel()[cell]
+                if value.ravel()[cell] > best[n]:
+                    best[n] = value.ravel()[cell]
+                    best_at[n] = (r,) + np.unravel_index(cell, value.shape)
+    seams = []
+    for n, at in enumerate(best_at):  # the starts, a handful to a few dozen
+        if at is None or (at[0] - r0[n]) * sil.spacing < _SEAM_MIN:
+            continue
+        r, t, j, c = at
+        rows, cols = [r], [c]
+        while came[r - first, t, j, c] >= 0:
+            prev = int(came[r - first, t, j, c])
+            c, (t, j), r = c - steps[j], divmod(prev, k), r - 1
+            rows.append(r)
+            cols.append(c)
+        if len(rows) > 1:
+            seams.append((np.array(rows[::-1][1:]), np.array(cols[::-1][1:])))
+    return seams
+
+
+def _shift_cols(a: np.ndarray, d: int, fill=-np.inf) -> np.ndarray:
+    """b[c] = a[c - d]: a value at column c moves to c + d."""
+    out = np.full_like(a, fill)
+    if d >= 0:
+        out[d:] = a[: len(a) - d]
+    else:
+        out[:d] = a[-d:]
+    return out
+
+
+def _cut(mask: np.ndarray, seam) -> None:
+    """Clear the seam's pixels (in place), with the pixels between two a row apart, and down from
+    its lower end to the gap it starts from: a slit open to the outside."""
+    rows, cols = seam
+    for r, c, c_next in zip(rows[:-1], cols[:-1], cols[1:]):  # rows of the seam
+        lo, hi = sorted((c, c_next))
+        mask[r, lo : hi] = False  # the slit stays 4-connected where it moves sideways
+    mask[rows, cols] = False
+    r, c = rows[0], cols[0]
+    below = mask[max(r - 2 * _SEAM_INSET, 0) : r, c][::-1]
+    mask[r - int(np.argmin(below)) if not below.all() else r : r, c] = False
+
+
+def _seam_top(sil: Silhouette, seam) -> np.ndarray:
+    rows, cols = seam
+    return sil.xy(rows[-1], cols[-1])
+
+
+def _arm_at(sil: Silhouette, side: np.ndarray, seam, sign: float):
+    """The armpit at the top of a cut seam and its hand tip, or None if no whole arm hangs from it
+    or the seam runs across the arm rather than along it."""
+    top = _seam_top(sil, seam)
+    near = np.flatnonzero(np.linalg.norm(side - top, axis=1) <= 2.0 * sil.spacing)
+    if len(near) == 0:
+        return None
+    # The slit's top (the outline runs up one side of the slit and down the other).
+    i = int(near[np.flatnonzero(side[near, 1] >= side[near, 1].max() - 1e-9)[-1]])
+    loop = _arm_loop(side, i, sign)
+    if len(loop) < 3:
+        return None
+    tip = loop[int(np.argmax(np.linalg.norm(loop - side[i], axis=1)))]
+    if np.linalg.norm(tip - side[i]) < _MIN_ARM_REACH:
+        return None
+    # The arm's long axis: the principal axis of its outline.
+    centred = loop - loop.mean(axis=0)
+    axis = np.linalg.eigh(centred.T @ centred)[1][:, -1]
+    along = sil.xy(seam[0][-1], seam[1][-1]) - sil.xy(seam[0][0], seam[1][0])
+    if abs(axis @ along) < _SEAM_ALONG_ARM * np.linalg.norm(along):
+        return None
+    return side[i], tip
 
 
 def central_runs(sil: Silhouette, center_x: float):

@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from skimage.draw import polygon
 
 from . import template
 from .bodymap import SIDES, SIGN, BodyMap, central_runs
@@ -114,8 +115,9 @@ def _arm_chain(scene, sil, bmap, side):
     # Entry: the middle of the arm; where that falls in a gap between parts, the nearest point
     # along the arm whose fan is inside.
     tries = []
+    region = _arm_region(sil, bmap, side)
     for t in (0.5, 0.4, 0.6, 0.3, 0.7, 0.25, 0.8):
-        e2 = _across_center(sil, armpit + t * (tip - armpit), tip - armpit)
+        e2 = _across_center(sil, armpit + t * (tip - armpit), tip - armpit, region)
         tries.append([e2[0], e2[1], sil.mid_depth(*e2)])
     entry = find_inside(scene, np.array(tries), out_dir)
     if entry is None:
@@ -188,15 +190,32 @@ def _extend(points, target, direction, at_start, min_gap):
     return points
 
 
-def _across_center(sil, point, along):
-    """Middle of the silhouette's cross-section through ``point`` perpendicular to ``along`` (2D)."""
+def _arm_region(sil, bmap, side):
+    """The arm's own part of the silhouette: inside the outline loop from the armpit round the hand
+    and back over the shoulder to the armpit's side (closed by the straight line to the armpit).
+    Where a cut seam parts an arm lying against the torso, the straight line armpit -> hand tip
+    may run over the torso beside the arm; the arm's entry must be taken inside the arm."""
+    path = bmap.side_path[side]
+    i = int(np.argmin(np.linalg.norm(path - bmap.armpit[side], axis=1)))
+    rest = path[i:]
+    back = np.flatnonzero((SIGN[side] * (rest[:, 0] - path[i, 0]) <= 0) & (rest[:, 1] > path[i, 1]))
+    loop = rest[: back[0] + 1] if len(back) else rest
+    rr, cc = polygon((loop[:, 1] - sil.y0) / sil.spacing, (loop[:, 0] - sil.x0) / sil.spacing, sil.shape)
+    region = np.zeros(sil.shape, bool)
+    region[rr, cc] = True
+    return region & sil.mask
+
+
+def _across_center(sil, point, along, region=None):
+    """Middle of the cross-section through ``point`` perpendicular to ``along`` (2D) of the
+    silhouette, or of ``region`` where the cross-section meets it."""
     along = np.asarray(along, float) / np.linalg.norm(along)
     normal = np.array([-along[1], along[0]])
     t = np.arange(-0.3, 0.3, 0.5 * sil.spacing)
     samples = point + t[:, None] * normal
     r = np.clip(sil.row(samples[:, 1]), 0, sil.shape[0] - 1)
     c = np.clip(sil.col(samples[:, 0]), 0, sil.shape[1] - 1)
-    inside = sil.mask[r, c]
+    inside = (sil.mask if region is None or not region[r, c].any() else region)[r, c]
     if not inside.any():
         return np.asarray(point, float)
     # The run of filled samples nearest to the point itself.

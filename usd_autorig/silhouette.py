@@ -4,7 +4,9 @@ A regular grid of parallel rays is cast along -forward from in front of the char
 +forward from behind it, in the normalised frame (x left, y up, z forward, height 1).  The hits
 give a binary silhouette on a regular lattice -- the paper's "2D point cloud with a regular spacing"
 -- and, per pixel, the front and back depth of the body, whose middle places the entry points of the
-3D stage at the right depth.
+3D stage at the right depth.  Where the silhouette merges two parts lying one over the other (an
+arm hanging against the torso), the depth does not run on smoothly across their edge:
+``depth_seams`` marks those seams, for the body map to part the arm from the body.
 """
 
 from __future__ import annotations
@@ -23,6 +25,11 @@ DEFAULT_ROWS = 256
 # single-sided skirt panel, a hair card -- not a body part.  The shared characters' capes measure
 # under 0.1 %, their thinnest limbs (a skeleton's bones) over 1 %.
 SHEET_THICKNESS = 0.006
+# A change of depth between neighbouring pixels steeper than this (pixel spacings per pixel, ~72
+# degrees from the view plane) happens on a smooth surface only at its grazing rim; inside the
+# silhouette it is an edge between two parts (``depth_seams``).  At 256 rows it is 1.2 % of height,
+# ~2 cm on an adult: more than a layer of cloth.
+SEAM_STEP = 3.0
 # Blobs of the silhouette closer than this many pixels (~2 % of height) belong to one body.
 _JOIN_PIXELS = 6
 
@@ -182,6 +189,44 @@ def open_enclosed_gaps(mask: np.ndarray, min_pixels: int = 30) -> np.ndarray:
         depth = int(np.argmin(below)) if not below.all() else len(below)
         mask[r - depth : r, max(c - 1, 0) : c + 1] = False
     return mask
+
+
+def depth_seams(sil: Silhouette, step: float | None = None) -> np.ndarray:
+    """Pixels on a seam that runs up and down the silhouette between two parts of the body.
+
+    Where an arm hangs in front of, behind or against the torso, the frontal silhouette shows one
+    shape, but the depth of the first solid shell does not run on smoothly across the arm's edge:
+    it *steps* (one part in front of the other: the farther pixel of the pair is marked) or dips
+    into a narrow *valley* (rays slipping between two parts that nearly touch, one or two pixels
+    wide: marked where the depth lies deeper than the surface on both sides within two pixels).
+    A smooth surface climbs more than ``step`` pixel spacings per pixel only at its grazing rim,
+    the outermost pixel of the silhouette, so inside the silhouette such a change is an edge
+    between parts.  Only changes across the rows (horizontally, and for valleys diagonally too)
+    are kept: a seam beside a hanging limb runs up and down, while the bottom of a chin or a
+    belt's edge runs across.  Faces, coats and armour plates make seams too: what they mean is for
+    the body map to decide.
+    """
+    k = (SEAM_STEP if step is None else step) * sil.spacing
+    mask = sil.mask
+    low = -1e9  # outside the silhouette: never nearer than a neighbour, never a seam
+    z = np.where(mask, sil.shell[..., 0], low)
+    nb = _shifted(z, 0, 1, low)
+    both = mask & _shifted(mask, 0, 1, False)
+    seam = both & (nb - z > k)  # this pixel is the farther one of the pair
+    seam |= _shifted(both & (z - nb > k), 0, -1, False)  # its right-hand neighbour is
+    for dr, dc in ((0, 1), (1, 1), (1, -1)):
+        ahead = np.maximum(_shifted(z, dr, dc, low), _shifted(z, 2 * dr, 2 * dc, low))
+        behind = np.maximum(_shifted(z, -dr, -dc, low), _shifted(z, -2 * dr, -2 * dc, low))
+        seam |= mask & (np.minimum(ahead, behind) - z > k)
+    return seam
+
+
+def _shifted(a: np.ndarray, dr: int, dc: int, fill) -> np.ndarray:
+    """b[r, c] = a[r + dr, c + dc], ``fill`` outside."""
+    out = np.full_like(a, fill)
+    h, w = a.shape
+    out[max(-dr, 0) : h - max(dr, 0), max(-dc, 0) : w - max(dc, 0)] = a[max(dr, 0) : h - max(-dr, 0), max(dc, 0) : w - max(-dc, 0)]
+    return out
 
 
 def row_runs(mask_row: np.ndarray) -> np.ndarray:

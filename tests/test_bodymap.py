@@ -1,0 +1,109 @@
+"""Body map on synthetic silhouettes: arms clear of the body, and arms lying against it that only
+the depth of the frontal grid parts from the torso (issue 3)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from usd_autorig import bodymap
+from usd_autorig.errors import NotHumanoidError
+from usd_autorig.silhouette import SEAM_STEP, Silhouette, depth_seams
+
+ROWS = 256
+SPACING = 1.0 / ROWS
+
+
+def make_silhouette(boxes, width=1.2):
+    """A silhouette of axis-aligned boxes (x0, x1, y0, y1, front z), later boxes over earlier ones;
+    every part 0.08 thick."""
+    h = ROWS + 5
+    w = int(round(width / SPACING)) + 1
+    x0, y0 = -0.5 * width, -2 * SPACING
+    xs = x0 + np.arange(w) * SPACING
+    ys = y0 + np.arange(h) * SPACING
+    front = np.full((h, w), np.nan)
+    for bx0, bx1, by0, by1, z in boxes:
+        inside = (ys[:, None] >= by0) & (ys[:, None] < by1) & (xs[None, :] >= bx0) & (xs[None, :] < bx1)
+        front[inside] = z
+    mask = np.isfinite(front)
+    back = front - 0.08
+    shell = np.stack([front, back], axis=-1)
+    return Silhouette(mask=mask, front=front, back=back, shell=shell, x0=x0, y0=y0, spacing=SPACING)
+
+
+def figure(arm_z, arms="hanging"):
+    """Legs, a torso, a neck and a head; arms hanging against the torso's sides from the shoulder
+    (0.58) down past the torso's bottom (0.30) to the hands (0.20), or out in a T."""
+    boxes = [
+        (-0.12, -0.02, 0.0, 0.30, 0.05),  # right leg
+        (0.02, 0.12, 0.0, 0.30, 0.05),  # left leg
+        (-0.15, 0.15, 0.30, 0.60, 0.08),  # torso
+        (-0.04, 0.04, 0.60, 0.63, 0.08),  # neck
+        (-0.11, 0.11, 0.63, 1.0, 0.10),  # head
+    ]
+    if arms == "hanging":
+        boxes += [(0.15, 0.21, 0.20, 0.58, arm_z), (-0.21, -0.15, 0.20, 0.58, arm_z)]
+    else:
+        boxes += [(0.15, 0.50, 0.50, 0.58, arm_z), (-0.50, -0.15, 0.50, 0.58, arm_z)]
+    return make_silhouette(boxes)
+
+
+def test_depth_seams_mark_steps_and_valleys_not_smooth_slopes_or_rows():
+    w = 120
+    z = np.zeros((40, w))
+    z[:, 30:50] = 10.0  # a part in front: steps at its left and right edges
+    z[:, 70] = -10.0  # rays slipping between two parts: a valley
+    z[:, 85:] = (np.arange(w - 85) * 1.0)[None, :]  # a smooth slope of one spacing per pixel
+    z[20:, :20] += 10.0  # an edge across the rows (a belt's, a chin's): not a seam up and down
+    z *= SPACING
+    mask = np.ones_like(z, bool)
+    sil = Silhouette(mask=mask, front=z, back=z - 0.1, shell=np.stack([z, z - 0.1], -1), x0=0.0, y0=0.0, spacing=SPACING)
+    seams = depth_seams(sil)
+    assert seams[:, 29].all() and seams[:, 50].all()  # the farther pixel of each step
+    assert not seams[:, 30:50].any()
+    assert seams[:, 70].all()
+    assert not seams[:, 86:].any()
+    assert not seams[:, :19].any()
+    assert SEAM_STEP > 1.0  # a 45-degree slope is no seam
+
+
+def test_clear_arms_are_found_on_the_outline_and_the_silhouette_is_not_cut():
+    sil = figure(0.12, arms="T")
+    before = sil.mask.copy()
+    bmap = bodymap.body_map(sil)
+    assert np.array_equal(sil.mask, before)
+    assert bmap.notes == ()
+    for side, sign in (("left", 1), ("right", -1)):
+        assert bmap.armpit[side][1] == pytest.approx(0.50, abs=0.02)
+        assert sign * bmap.hand[side][0] == pytest.approx(0.50, abs=0.02)
+
+
+def test_an_arm_against_the_body_is_cut_free_along_its_depth_seam():
+    # The arms lie in front of the torso's sides: the silhouette shows no armpit, the depth a seam.
+    sil = figure(0.12)
+    bmap = bodymap.body_map(sil)
+    assert len(bmap.notes) == 2
+    for side, sign in (("left", 1), ("right", -1)):
+        armpit, hand = bmap.armpit[side], bmap.hand[side]
+        # The armpit is the top of the contact, not the notch under the hand at the torso's bottom.
+        assert armpit[1] == pytest.approx(0.58, abs=0.03)
+        assert sign * armpit[0] == pytest.approx(0.15, abs=0.02)
+        assert hand[1] == pytest.approx(0.20, abs=0.01)
+        assert sign * hand[0] > 0.15
+    # The cut stays in the silhouette: across the chest, the arm's run is apart from the torso's.
+    r = int(sil.row(0.45))
+    c_torso, c_arm = int(sil.col(0.0)), int(sil.col(0.18))
+    assert sil.mask[r, c_torso] and sil.mask[r, c_arm]
+    assert not sil.mask[r, c_torso : c_arm + 1].all()
+
+
+def test_an_arm_behind_the_body_is_cut_free_too():
+    bmap = bodymap.body_map(figure(0.03))
+    assert bmap.armpit["left"][1] == pytest.approx(0.58, abs=0.03)
+
+
+def test_without_a_seam_in_depth_no_arm_is_invented():
+    # Arm and torso flush in depth: nothing parts them, and the body map says so.
+    with pytest.raises(NotHumanoidError, match="no armpit"):
+        bodymap.body_map(figure(0.08))
