@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -93,13 +94,16 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     scene = RayScene(local[used], remap[shaping])
     sil = silhouette.frontal_silhouette(scene, lo, hi)
     bmap = placement = None
+    # The body map cuts the seams it finds (an arm lying against the torso) into the mask it is
+    # given, and the joints must see those cuts: it works on a copy, the frontal grid stays as cast.
+    cut = dataclasses.replace(sil, mask=sil.mask.copy())
     try:
         try:
-            bmap = bodymap.body_map(sil, where)
+            bmap = bodymap.body_map(cut, where)
         except AutoRigError as exc:
             raise type(exc)(f"{where}: not a humanoid: {exc}") from None
         try:
-            placement = joints.place_joints(scene, sil, bmap)
+            placement = joints.place_joints(scene, cut, bmap)
         except AutoRigError as exc:
             raise type(exc)(f"{where}: {exc}") from None
     finally:
@@ -107,7 +111,7 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
             from . import preview
 
             # Also on failure: the pictures of the stages that ran show why it failed.
-            preview.debug_images(options.debug_dir, sil, bmap, placement, local, shaping)
+            preview.debug_images(options.debug_dir, sil, cut, bmap, placement, local, shaping)
     world = fr.to_world(placement.positions)
     skel = skeleton.build(world, fr.forward, fr.up)
     skin = None
@@ -122,6 +126,7 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
         "crotch_height": float(bmap.crotch[1]),
         "armpit_height": {s: float(bmap.armpit[s][1]) for s in bodymap.SIDES},
         "chains": {k: f"{len(c.points)} slices, stopped: {c.stop_reason}" for k, c in placement.chains.items()},
+        "body_map": list(bmap.notes) + list(placement.notes),
     }
     return Rig(character=character, frame=fr, skeleton=skel, weights=skin, diagnostics=diagnostics)
 

@@ -21,8 +21,11 @@ _MESH = (200, 200, 205)
 _SIDE_COLOUR = {"left": (220, 40, 40), "right": (40, 90, 220)}
 
 
-def debug_images(directory: str, sil, bmap, placement, vertices, faces) -> list[str]:
-    """Write the pictures of every stage that ran (``bmap`` / ``placement`` may be None)."""
+def debug_images(directory: str, sil, cut, bmap, placement, vertices, faces) -> list[str]:
+    """Write the pictures of every stage that ran (``bmap`` / ``placement`` may be None).
+
+    ``sil`` is the frontal grid as cast, ``cut`` the silhouette with the body map's seam cuts.
+    """
     os.makedirs(directory, exist_ok=True)
     paths = []
 
@@ -41,8 +44,8 @@ def debug_images(directory: str, sil, bmap, placement, vertices, faces) -> list[
         paths.append(_save(img, directory, "2_bodymap.png"))
         return paths
 
-    view = _View(sil, axes=(0, 1))
-    img = view.canvas(_mask_image(sil.mask, colour=_MESH))
+    view = _View(cut, axes=(0, 1))
+    img = view.canvas(_mask_image(cut.mask, colour=_MESH))
     draw = ImageDraw.Draw(img)
     view.polyline(draw, bmap.outline, (120, 120, 120), closed=True)
     view.polyline(draw, bmap.arch, (0, 160, 0), width=3)
