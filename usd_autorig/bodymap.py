@@ -180,6 +180,9 @@ def _walk(sil: Silhouette) -> _Walk:
 _MIN_ARM_REACH = 0.12
 # How far above the armpit a hand tip may be (fraction of height): a T-pose arm rising slightly.
 _HAND_ABOVE_ARMPIT = 0.06
+# The hand tip lies within this angle of the direction the arm's underside leaves the armpit in
+# (an elbow bent up to this much still reaches its hand).
+_ARM_CONE = 40.0
 # The crotch is looked for this far to either side of the body's middle (fraction of height).
 _CROTCH_WINDOW = 0.12
 # A crotch lower than this (fraction of height) is no gap between the legs.
@@ -290,7 +293,26 @@ def _hand(side: np.ndarray, i_armpit: int, sign: float) -> np.ndarray:
     loop = _arm_loop(side, i_armpit, sign)
     if len(loop) == 0:
         return side[i_armpit]
-    return loop[int(np.argmax(np.linalg.norm(loop - side[i_armpit], axis=1)))]
+    return _farthest_along_arm(loop, side[i_armpit])
+
+
+def _farthest_along_arm(loop: np.ndarray, armpit: np.ndarray) -> np.ndarray:
+    """The loop point farthest from the armpit within _ARM_CONE of the arm's own direction.
+
+    The direction is the underside's first stretch out of the armpit.  A staff held in the hand
+    or a shield's rim joins the outline too and may reach further, but not along the arm.
+    """
+    step = np.linalg.norm(np.diff(loop, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(step)])
+    k = min(int(np.searchsorted(arc, _ARM_STRETCH)), len(loop) - 1)
+    offsets = loop - armpit
+    distance = np.linalg.norm(offsets, axis=1)
+    heading = offsets[k] / max(distance[k], 1e-12)
+    cone = offsets @ heading >= np.cos(np.radians(_ARM_CONE)) * distance
+    if not cone.any():
+        return loop[int(np.argmax(distance))]
+    candidates = np.flatnonzero(cone)
+    return loop[int(candidates[np.argmax(distance[candidates])])]
 
 
 def _arm_loop(side: np.ndarray, i_armpit: int, sign: float) -> np.ndarray:
@@ -561,7 +583,7 @@ def _arm_at(sil: Silhouette, side: np.ndarray, seam, sign: float):
     loop = _arm_loop(side, i, sign)
     if len(loop) < 3:
         return None
-    tip = loop[int(np.argmax(np.linalg.norm(loop - side[i], axis=1)))]
+    tip = _farthest_along_arm(loop, side[i])
     if np.linalg.norm(tip - side[i]) < _MIN_ARM_REACH:
         return None
     # The arm's long axis: the principal axis of its outline.

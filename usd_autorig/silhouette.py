@@ -90,12 +90,13 @@ def frontal_silhouette(scene: RayScene, bounds_min: np.ndarray, bounds_max: np.n
     front_t, back_t = hits.distance[:n], hits.distance[n:]
     front = np.where(np.isfinite(front_t), z_front - front_t, np.nan).reshape(height, width)
     back = np.where(np.isfinite(back_t), z_back + back_t, np.nan).reshape(height, width)
-    shell = _first_shell(scene, x, y, front.ravel()).reshape(height, width, 2)
+    shell, solid = _first_shell(scene, x, y, front.ravel(), back.ravel())
+    shell, solid = shell.reshape(height, width, 2), solid.reshape(height, width)
     mask = np.isfinite(front)
     # Sheets hanging behind the body (capes) fill the gaps between legs and arms in a plain
     # silhouette.  Only sheet regions at least 5 pixels across are dropped: the grazing rim of
     # every round limb is thin too, one or two pixels wide, and stays.
-    thin = mask & ((front - back) < SHEET_THICKNESS)
+    thin = mask & ~solid
     sheets = ndimage.binary_opening(thin, structure=np.ones((5, 5)))
     mask &= ~sheets
     # The body is the largest blob together with every blob within a few pixels of it: parts built
@@ -111,36 +112,47 @@ def frontal_silhouette(scene: RayScene, bounds_min: np.ndarray, bounds_max: np.n
     return Silhouette(mask=mask, front=front, back=back, shell=shell, x0=float(x0), y0=float(y0), spacing=float(spacing))
 
 
-def _first_shell(scene: RayScene, x, y, front_z) -> np.ndarray:
-    """Where each frontal ray enters and leaves the first shell thicker than a sheet.
+def _first_shell(scene: RayScene, x, y, front_z, back_z):
+    """Where each frontal ray enters and leaves the first shell thicker than a sheet, and whether
+    it meets any such shell at all.
 
     The body's middle depth is the middle of that shell, not of front and back hits: a cape or a
-    backpack behind the body would drag it out of the body.  A sheet in front (a robe's panel) is
-    stepped through.  Open shells with no back face fall back to the back hit from behind.
+    backpack behind the body would drag it out of the body.  Sheets in front (a robe's panel, a
+    skirt) are stepped through.  A shell with no back face (an open scan) ends at the back hit from
+    behind, solid if that lies deeper than a sheet.  A ray that meets only sheets (between the legs
+    under a skirt, beside the body under a cape) is not solid.
     """
     n = len(x)
     enter = front_z.copy()
     leave = np.full(n, np.nan)
+    solid = np.zeros(n, dtype=bool)
     live = np.flatnonzero(np.isfinite(front_z))
     eps = 1e-5
-    for _ in range(3):  # front shell, and up to two sheets in front of it
+    down = np.array([0.0, 0.0, -1.0])
+    for _ in range(4):  # the first shell, behind up to three sheets
         if len(live) == 0:
             break
-        origins = np.stack([x[live], y[live], enter[live] - eps], axis=1)
-        hits = scene.first_hits(origins, np.tile([0.0, 0.0, -1.0], (len(live), 1)))
-        exit_z = enter[live] - eps - hits.distance
-        leave[live] = exit_z
-        thin = np.isfinite(exit_z) & (enter[live] - exit_z < SHEET_THICKNESS)
-        live = live[thin]
+        hits = scene.first_hits(np.stack([x[live], y[live], enter[live] - eps], axis=1), np.tile(down, (len(live), 1)))
+        open_shell = ~hits.hit
+        idx = live[open_shell]
+        fallback = back_z[idx]
+        deep = np.isfinite(fallback) & (enter[idx] - fallback >= SHEET_THICKNESS)
+        leave[idx] = np.where(deep, fallback, enter[idx])
+        # Nothing behind, and seen from behind the same surface: a lone sheet.
+        solid[idx] = deep
+        live, dist = live[~open_shell], hits.distance[~open_shell]
+        leave[live] = enter[live] - eps - dist
+        thick = enter[live] - leave[live] >= SHEET_THICKNESS
+        solid[live[thick]] = True
+        live = live[~thick]
         if len(live) == 0:
             break
-        # Step past the sheet to the next surface behind it.
-        origins = np.stack([x[live], y[live], leave[live] - eps], axis=1)
-        nxt = scene.first_hits(origins, np.tile([0.0, 0.0, -1.0], (len(live), 1)))
+        # A sheet: step past it to the next surface behind, if any.
+        nxt = scene.first_hits(np.stack([x[live], y[live], leave[live] - eps], axis=1), np.tile(down, (len(live), 1)))
         ok = nxt.hit
         enter[live[ok]] = leave[live[ok]] - eps - nxt.distance[ok]
         live = live[ok]
-    return np.stack([enter, leave], axis=1)
+    return np.stack([enter, leave], axis=1), solid
 
 
 def bridge_blobs(mask: np.ndarray) -> np.ndarray:
