@@ -48,7 +48,7 @@ from scipy import ndimage
 from skimage import measure
 
 from .errors import NotHumanoidError
-from .silhouette import Silhouette, depth_seams, row_runs
+from .silhouette import Silhouette, depth_seams, nearest_run, row_runs
 
 # Arc length (fraction of height) over which the outline's heading is read: longer than a belt or
 # a hem jog, shorter than a forearm.
@@ -603,7 +603,6 @@ def central_runs(sil: Silhouette, center_x: float):
         runs = row_runs(sil.mask[r])
         if len(runs) == 0:
             continue
-        dist = np.where((runs[:, 0] <= col) & (runs[:, 1] > col), 0.0, np.minimum(abs(runs[:, 0] - col), abs(runs[:, 1] - 1 - col)))
-        a, b = runs[int(np.argmin(dist))]
+        a, b = nearest_run(runs, col)
         out[r] = [sil.x0 + a * sil.spacing, sil.x0 + (b - 1) * sil.spacing]
     return out

@@ -26,7 +26,7 @@ from . import template
 from .bodymap import SIDES, SIGN, BodyMap, central_runs
 from .errors import NotHumanoidError, RigFailure
 from .raycast import RayScene
-from .silhouette import Silhouette, row_runs
+from .silhouette import Silhouette, nearest_run, row_runs
 from .slices import Chain, cast_slice, find_inside, march
 
 # March step, fraction of height: 120 slices over a T-pose arm span.
@@ -221,9 +221,7 @@ def _across_center(sil, point, along, region=None):
     # The run of filled samples nearest to the point itself.
     edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(int), [0]])))
     runs = edges.reshape(-1, 2)
-    mid = len(t) // 2
-    dist = np.where((runs[:, 0] <= mid) & (runs[:, 1] > mid), 0, np.minimum(abs(runs[:, 0] - mid), abs(runs[:, 1] - 1 - mid)))
-    a, b = runs[int(np.argmin(dist))]
+    a, b = nearest_run(runs, len(t) // 2)
     return point + 0.5 * (t[a] + t[b - 1]) * normal
 
 
@@ -285,9 +283,7 @@ def _run_center(sil, x, y) -> float:
     runs = row_runs(sil.mask[r])
     if len(runs) == 0:
         return float(x)
-    c = (x - sil.x0) / sil.spacing
-    dist = np.where((runs[:, 0] <= c) & (runs[:, 1] > c), 0.0, np.minimum(abs(runs[:, 0] - c), abs(runs[:, 1] - 1 - c)))
-    a, b = runs[int(np.argmin(dist))]
+    a, b = nearest_run(runs, (x - sil.x0) / sil.spacing)
     return float(sil.x0 + 0.5 * (a + b - 1) * sil.spacing)
 
 

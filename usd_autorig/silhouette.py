@@ -241,6 +241,14 @@ def _shifted(a: np.ndarray, dr: int, dc: int, fill) -> np.ndarray:
     return out
 
 
+def nearest_run(runs: np.ndarray, position: float) -> tuple[int, int]:
+    """The [start, stop) run containing ``position`` (in pixels), else the one nearest to it."""
+    inside = (runs[:, 0] <= position) & (runs[:, 1] > position)
+    gap = np.minimum(abs(runs[:, 0] - position), abs(runs[:, 1] - 1 - position))
+    a, b = runs[int(np.argmin(np.where(inside, 0.0, gap)))]
+    return int(a), int(b)
+
+
 def row_runs(mask_row: np.ndarray) -> np.ndarray:
     """(k, 2) [start, stop) column ranges of the filled runs of one row."""
     padded = np.concatenate([[False], mask_row, [False]]).astype(np.int8)
