@@ -97,9 +97,6 @@ def bare(example_usda, truth):
 
 
 KNOWN_GAPS = {
-    # The hand is taken as the outline's far end along the arm; a staff standing on the floor
-    # joins the outline and its foot lies within that cone.
-    "staff": "a staff held in the hand and standing on the floor is taken for the arm's far end",
     # A single-sided skirt tube reads as a solid shell along every ray (front wall in, back wall
     # out), so the gap between the legs under it stays hidden and the crotch is the hem.
     "skirt": "a skirt modelled as a single-sided tube hides the crotch: the hips land at the hem",

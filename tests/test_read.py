@@ -84,3 +84,22 @@ def test_open_stage_refusals(tmp_path):
     junk.write_text("this is not usd\n")
     with pytest.raises(InputError, match="junk.usda"):
         read.open_stage(str(junk))
+
+
+def test_projective_transform_is_refused_naming_the_prim(tmp_path):
+    stage = _quad_stage(tmp_path / "q.usda")
+    m = Gf.Matrix4d(1.0)
+    m.SetColumn(3, Gf.Vec4d(0.1, 0, 0, 1))  # a perspective term
+    UsdGeom.Xformable(stage.GetPrimAtPath("/Root/Moved/Quad")).AddTransformOp().Set(m)
+    with pytest.raises(InputError, match="/Root/Moved/Quad.*projective"):
+        read.read_character(stage)
+
+
+def test_mesh_nested_under_a_mesh_is_refused(tmp_path):
+    stage = _quad_stage(tmp_path / "q.usda")
+    inner = UsdGeom.Mesh.Define(stage, "/Root/Moved/Quad/Inner")
+    inner.CreatePointsAttr([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)])
+    inner.CreateFaceVertexCountsAttr([4])
+    inner.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+    with pytest.raises(InputError, match="/Root/Moved/Quad/Inner.*nested under the gprim /Root/Moved/Quad"):
+        read.read_character(stage)

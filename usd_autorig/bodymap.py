@@ -109,7 +109,7 @@ def body_map(sil: Silhouette, where: str = "") -> BodyMap:
     arms, notes = {}, []
     for side in SIDES:
         sign = SIGN[side]
-        arm, turns = _outline_arm(walk.side_path[side], sign, crotch_y)
+        arm, turns = _outline_arm(sil, walk.side_path[side], sign, crotch_y)
         if arm is not None:
             arms[side] = arm
             if not _arm_end_only(walk.side_path[side], arm, sign):
@@ -183,6 +183,9 @@ _HAND_ABOVE_ARMPIT = 0.06
 # The hand tip lies within this angle of the direction the arm's underside leaves the armpit in
 # (an elbow bent up to this much still reaches its hand).
 _ARM_CONE = 40.0
+# ... and the straight way from the armpit to it runs at least this much through the silhouette
+# (an elbow bent by the cone's angle keeps ~70 % of it inside a forearm as wide as a tenth of it).
+_THROUGH_ARM = 0.6
 # The crotch is looked for this far to either side of the body's middle (fraction of height).
 _CROTCH_WINDOW = 0.12
 # A crotch lower than this (fraction of height) is no gap between the legs.
@@ -272,7 +275,7 @@ def _foot(path: np.ndarray, i_crotch: int, direction: int, crotch_y: float, spac
     return int(order[lowest[len(lowest) // 2]])
 
 
-def _outline_arm(side: np.ndarray, sign: float, crotch_y: float):
+def _outline_arm(sil: Silhouette, side: np.ndarray, sign: float, crotch_y: float):
     """The armpit and hand tip the outline shows, or None; and every turn out of the side path,
     at any height (where the seam of an arm lying against the body may start).
 
@@ -281,26 +284,28 @@ def _outline_arm(side: np.ndarray, sign: float, crotch_y: float):
     """
     turns = [point for _, point in _armpits(side, sign, -np.inf)]
     for i_armpit, point in _armpits(side, sign, crotch_y):
-        tip = _hand(side, i_armpit, sign)
+        tip = _hand(sil, side, i_armpit, sign)
         if np.linalg.norm(tip - point) >= _MIN_ARM_REACH:
             return (point, tip), turns
     return None, turns
 
 
-def _hand(side: np.ndarray, i_armpit: int, sign: float) -> np.ndarray:
+def _hand(sil: Silhouette, side: np.ndarray, i_armpit: int, sign: float) -> np.ndarray:
     """The arm's far end: of the outline loop from the armpit around the arm and back over the
     shoulder, the point farthest from the armpit (the tip in a T, the lowest point hanging down)."""
     loop = _arm_loop(side, i_armpit, sign)
     if len(loop) == 0:
         return side[i_armpit]
-    return _farthest_along_arm(loop, side[i_armpit])
+    return _farthest_along_arm(sil, loop, side[i_armpit])
 
 
-def _farthest_along_arm(loop: np.ndarray, armpit: np.ndarray) -> np.ndarray:
-    """The loop point farthest from the armpit within _ARM_CONE of the arm's own direction.
+def _farthest_along_arm(sil: Silhouette, loop: np.ndarray, armpit: np.ndarray) -> np.ndarray:
+    """The loop point farthest from the armpit that the arm itself reaches.
 
-    The direction is the underside's first stretch out of the armpit.  A staff held in the hand
-    or a shield's rim joins the outline too and may reach further, but not along the arm.
+    It lies within _ARM_CONE of the direction the underside leaves the armpit in, and the
+    straight way to it from the armpit runs mostly through the silhouette (through the arm).  A
+    staff held in the hand or a shield's rim joins the outline too and may reach further, but only
+    across the empty space beside the arm.
     """
     step = np.linalg.norm(np.diff(loop, axis=0), axis=1)
     arc = np.concatenate([[0.0], np.cumsum(step)])
@@ -308,10 +313,16 @@ def _farthest_along_arm(loop: np.ndarray, armpit: np.ndarray) -> np.ndarray:
     offsets = loop - armpit
     distance = np.linalg.norm(offsets, axis=1)
     heading = offsets[k] / max(distance[k], 1e-12)
-    cone = offsets @ heading >= np.cos(np.radians(_ARM_CONE)) * distance
-    if not cone.any():
+    ok = offsets @ heading >= np.cos(np.radians(_ARM_CONE)) * distance
+    # Share of the straight way armpit -> point that is filled: one batch of samples per point.
+    t = np.linspace(0.0, 1.0, 24)
+    samples = armpit + t[None, :, None] * offsets[:, None, :]
+    r = np.clip(sil.row(samples[..., 1]), 0, sil.shape[0] - 1)
+    c = np.clip(sil.col(samples[..., 0]), 0, sil.shape[1] - 1)
+    ok &= sil.mask[r, c].mean(axis=1) >= _THROUGH_ARM
+    if not ok.any():
         return loop[int(np.argmax(distance))]
-    candidates = np.flatnonzero(cone)
+    candidates = np.flatnonzero(ok)
     return loop[int(candidates[np.argmax(distance[candidates])])]
 
 
@@ -583,7 +594,7 @@ def _arm_at(sil: Silhouette, side: np.ndarray, seam, sign: float):
     loop = _arm_loop(side, i, sign)
     if len(loop) < 3:
         return None
-    tip = _farthest_along_arm(loop, side[i])
+    tip = _farthest_along_arm(sil, loop, side[i])
     if np.linalg.norm(tip - side[i]) < _MIN_ARM_REACH:
         return None
     # The arm's long axis: the principal axis of its outline.

@@ -180,6 +180,14 @@ def _read_mesh(prim: Usd.Prim, timecode, xform_cache, source: str) -> MeshPart |
     matrix = np.asarray(xform_cache.GetLocalToWorldTransform(prim), dtype=np.float64)
     if not np.isfinite(matrix).all() or abs(np.linalg.det(matrix[:3, :3])) < 1e-300:
         raise InputError(f"{where}: its world transform is singular or not finite")
+    if np.abs(matrix[:3, 3]).max() > 1e-9 * max(1.0, np.abs(matrix).max()) or abs(matrix[3, 3] - 1.0) > 1e-9:
+        raise InputError(f"{where}: its world transform is projective, not affine: no skeleton can follow it")
+    parent = prim.GetParent()
+    while parent and not parent.IsPseudoRoot():
+        if parent.IsA(UsdGeom.Gprim):
+            raise InputError(f"{where}: is nested under the gprim {parent.GetPath()}: UsdSkel does not bind "
+                             "geometry below another gprim")
+        parent = parent.GetParent()
     world = points @ matrix[:3, :3] + matrix[3, :3]
     if not np.isfinite(world).all() or np.abs(world).max() > MAX_COORDINATE:
         raise InputError(f"{where}: points overflow once transformed to world space")
