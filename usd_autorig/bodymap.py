@@ -188,6 +188,9 @@ _ARM_CONE = 40.0
 _THROUGH_ARM = 0.6
 # The crotch is looked for this far to either side of the body's middle (fraction of height).
 _CROTCH_WINDOW = 0.12
+# A crotch higher than this (fraction of height) is no crotch: the tallest legs (realistic adults)
+# put it at 0.48, a long-legged stylised figure under 0.6.
+_MAX_CROTCH = 0.7
 # A crotch lower than this (fraction of height) is no gap between the legs.
 _MIN_CROTCH = 0.04
 
@@ -209,11 +212,14 @@ def _crotch(sil: Silhouette, path: np.ndarray, center_x: float) -> int:
         between = (path[:, 0] > right.max()) & (path[:, 0] < left.min())
     else:
         between = np.abs(path[:, 0] - center_x) < _CROTCH_WINDOW
-    candidates = np.flatnonzero(underside & between & (path[:, 1] < 0.7))
+    candidates = np.flatnonzero(underside & between & (path[:, 1] < _MAX_CROTCH))
     if len(candidates) == 0:
         raise NotHumanoidError("no gap between the legs under the body")
     i = int(candidates[np.argmax(path[candidates, 1])])
-    i = _climb(path, i, 2 * sil.spacing)
+    climbed = _climb(path, i, 2 * sil.spacing)
+    # Up a narrow notch, not up the outside of the body: a crotch stays in the lower body.
+    if path[climbed, 1] < _MAX_CROTCH:
+        i = climbed
     if path[i, 1] < _MIN_CROTCH:
         raise NotHumanoidError("no gap between the legs: the crotch arch is flat")
     return i
