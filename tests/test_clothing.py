@@ -96,17 +96,7 @@ def bare(example_usda, truth):
     return _errors(str(example_usda), truth)
 
 
-KNOWN_GAPS = {
-    # A single-sided skirt tube reads as a solid shell along every ray (front wall in, back wall
-    # out), so the gap between the legs under it stays hidden and the crotch is the hem.
-    "skirt": "a skirt modelled as a single-sided tube hides the crotch: the hips land at the hem",
-}
-
-
-@pytest.mark.parametrize("outfit", [
-    pytest.param(o, marks=pytest.mark.xfail(strict=True, reason=KNOWN_GAPS[o])) if o in KNOWN_GAPS else o
-    for o in ("cape", "hat", "staff", "skirt")
-])
+@pytest.mark.parametrize("outfit", ["cape", "hat", "staff", "skirt"])
 def test_clothes_and_props_leave_the_joints_in_place(outfit, tmp_path, example_usda, truth, bare):
     hand = np.asarray(truth["joints"][truth["semantic"]["r_wrist"]])
     parts = {"cape": {"Cape": cape()}, "hat": {"Hat": hat()}, "staff": {"Staff": staff(hand)},

@@ -70,7 +70,11 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap) -> Placement:
         leg, entry = _leg_chain(scene, sil, bmap, side)
         chains[f"leg_{side}"] = leg
         landmarks[f"leg_entry_{side}"] = entry
-        hip, knee, ankle, toe, toe_end = _leg_joints(leg, bmap.crotch[1])
+        crotch_y = _hidden_crotch(scene, entry, bmap.crotch[1])
+        if crotch_y > bmap.crotch[1]:
+            notes.append(f"{side} leg goes on {crotch_y - bmap.crotch[1]:.3f} above the silhouette's crotch "
+                         "(a skirt or a coat hides it): hip placed where it meets the other leg")
+        hip, knee, ankle, toe, toe_end = _leg_joints(leg, crotch_y)
         joints[f"{prefix}UpLeg"] = hip
         joints[f"{prefix}Leg"] = knee
         joints[f"{prefix}Foot"] = ankle
@@ -78,9 +82,9 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap) -> Placement:
         joints[f"{prefix}Toe_End"] = toe_end
 
     hips = 0.5 * (joints["LeftUpLeg"] + joints["RightUpLeg"])
-    # Its depth read just above the crotch, inside the pelvis (at the crotch the ray may pass
-    # through the gap between the legs).
-    hips[2] = _torso_depth(scene, sil, hips[0], hips[1] + 4 * sil.spacing)
+    # Its depth read just above the crotch the silhouette shows, inside the pelvis (at the crotch
+    # the ray may pass through the gap between the legs; higher up, through a belt and a cape).
+    hips[2] = _torso_depth(scene, sil, hips[0], bmap.crotch[1] + 4 * sil.spacing)
     joints["Hips"] = hips
 
     neck_y, head_y, neck_x, head_x = _neck_band(sil, bmap)
@@ -246,6 +250,44 @@ def _leg_chain(scene, sil, bmap, side):
         slices = down.slices + (down.slices[-1],)
         down = Chain(points=points, slices=slices, stop_reason=down.stop_reason + "; extended to the sole")
     return down, entry
+
+
+# A leg hidden under a skirt or a coat can go on this far above the silhouette's crotch (fraction
+# of height); a knee-length skirt hides ~0.2, and the march must not run up the torso.
+_HIDDEN_LEG = 0.2
+# The legs meet where a horizontal slice of the thigh grows this much wider than the thigh.
+_LEGS_MEET = 1.5
+
+
+def _hidden_crotch(scene, entry, crotch_y) -> float:
+    """The crotch height, looking up the leg from inside it (the paper's upward march).
+
+    The silhouette's crotch is the top of the visible gap between the legs; a skirt, a robe or a
+    long coat ends that gap at its hem.  From inside the thigh, horizontal fans see the leg's own
+    skin whatever hangs around it; the legs meet where the slice suddenly widens across both.
+    Only a crotch clearly above the silhouette's is taken: elsewhere the two agree.
+    """
+    up = np.array([0.0, 1.0, 0.0])
+    center = np.asarray(entry, dtype=np.float64).copy()
+    widths: list[float] = []
+    top = center[1]
+    for _ in range(int((crotch_y + _HIDDEN_LEG - center[1]) / STEP)):  # march steps
+        sl = cast_slice(scene, center, up, clip=np.inf)
+        if sl.hit_share < 0.85:
+            return crotch_y
+        if len(widths) >= 3 and sl.extent[0] > _LEGS_MEET * float(np.median(widths)):
+            break
+        widths.append(float(sl.extent[0]))
+        top = center[1]
+        center = np.array([sl.barycenter[0], center[1] + STEP, sl.barycenter[2]])
+    else:
+        return crotch_y  # never met the other leg: a torso, not a hidden crotch
+    return float(top) if top > crotch_y + _HIDDEN_MARGIN else crotch_y
+
+
+# Below this (fraction of height) above the silhouette's crotch, the legs' meeting point is the
+# crotch the silhouette shows.
+_HIDDEN_MARGIN = 0.03
 
 
 def _leg_column(sil, foot, y_top) -> float:
