@@ -344,12 +344,6 @@ def _arm_loop(side: np.ndarray, i_armpit: int, sign: float) -> np.ndarray:
     return loop[loop[:, 1] <= armpit[1] + _HAND_ABOVE_ARMPIT]
 
 
-def _lowest(y: np.ndarray) -> int:
-    """Index of the middle of the lowest plateau."""
-    idx = np.flatnonzero(y <= y.min() + 1e-9)
-    return int(idx[len(idx) // 2])
-
-
 def _armpits(side: np.ndarray, sign: float, crotch_y: float):
     """Where the side path (foot -> hand) stops climbing and turns out along the arm.
 

@@ -347,7 +347,7 @@ def _leg_joints(leg: Chain, crotch_y: float):
     ankle_y = float(y[k]) if foot[-1] else sole + (template.ANKLE_HEIGHT / 0.53) * span
     ankle_y = float(np.clip(ankle_y, sole + 0.03 * span, sole + 0.3 * span))
     ankle = _chain_at_height(pts, ankle_y)
-    knee = _chain_at_height(pts, ankle_y + 0.5 * (crotch_y - ankle_y))
+    knee = _chain_at_height(pts, crotch_y - template.LegRatios().knee * (crotch_y - ankle_y))
     sole_slice = leg.slices[-1]
     z_front, z_back = sole_slice.polygon[:, 2].max(), sole_slice.polygon[:, 2].min()
     toe_y = sole + 0.3 * (ankle_y - sole)

@@ -49,10 +49,6 @@ class Chain:
     stop_reason: str = ""
     notes: tuple[str, ...] = field(default=())
 
-    @property
-    def radii(self) -> np.ndarray:
-        return np.array([s.radius for s in self.slices])
-
     def arc_length(self) -> np.ndarray:
         if len(self.points) == 0:
             return np.zeros(0)
