@@ -236,7 +236,7 @@ def summarise(rows: list[dict]) -> dict:
 
 
 def _fmt(x, spec=".1f") -> str:
-    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
+    return common.fmt(x, spec)
 
 
 def print_table(rows: list[dict], summaries: dict[str, dict], out=None) -> None:
@@ -272,18 +272,6 @@ def print_table(rows: list[dict], summaries: dict[str, dict], out=None) -> None:
     failed = [r for r in rows if r["status"] != "ok"]
     for r in failed:
         print(f"{r['status'].upper()} {r['name']}: {r['error']}", file=out)
-
-
-def _json_safe(x):
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, (np.floating, np.integer, np.bool_)):
-        return _json_safe(x.item())
-    return x
 
 
 def run(assets: list[common.Asset], predictor: str = "rig", runs: int = 1) -> tuple[list[dict], dict[str, dict]]:
@@ -344,7 +332,7 @@ def main(argv=None) -> int:
         }
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(_json_safe(payload), fh, indent=1)
+            json.dump(common.json_safe(payload), fh, indent=1)
     return 1 if any(r["status"] != "ok" for r in rows) else 0
 
 

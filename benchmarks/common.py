@@ -7,6 +7,7 @@ The ground-truth folder (``shared/assets``, described by its FORMAT.md) sits bes
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -127,3 +128,21 @@ def descendants(joints: dict, root: str) -> set[str]:
         out.add(j)
         stack.extend(children.get(j, ()))
     return out
+
+
+def fmt(x, spec: str = ".1f") -> str:
+    """A number for a table cell; '-' for a missing or non-finite one."""
+    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
+
+
+def json_safe(x):
+    """Plain JSON values: numpy scalars unwrapped, non-finite floats as null."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return json_safe(x.item())
+    return x

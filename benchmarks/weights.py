@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 import traceback
@@ -293,7 +292,7 @@ def summarise(rows: list[dict], skipped: list[str]) -> dict:
 
 
 def _fmt(x, spec=".3f") -> str:
-    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
+    return common.fmt(x, spec)
 
 
 def print_table(rows: list[dict], summary: dict, out=None) -> None:
@@ -334,18 +333,6 @@ def print_table(rows: list[dict], summary: dict, out=None) -> None:
             print(f"{r['status'].upper()} {r['name']}: {r['error']}", file=out)
 
 
-def _json_safe(x):
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, (np.floating, np.integer, np.bool_)):
-        return _json_safe(x.item())
-    return x
-
-
 def run(assets: list[common.Asset]) -> tuple[list[dict], dict]:
     """Score every asset that has artist weights; the others are listed as skipped."""
     with_weights = [a for a in sorted(assets, key=lambda a: a.name) if a.weights is not None]
@@ -379,7 +366,7 @@ def main(argv=None) -> int:
     print_table(rows, summary)
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(_json_safe({"assets": str(directory), "summary": summary, "characters": rows}), fh, indent=2)
+            json.dump(common.json_safe({"assets": str(directory), "summary": summary, "characters": rows}), fh, indent=2)
     return 1 if summary["failed"] else 0
 
 
