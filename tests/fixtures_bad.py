@@ -282,6 +282,45 @@ def missing_reference(directory: Path) -> Path:
     return path
 
 
+def cyclic_sublayer(directory: Path) -> Path:
+    """The example with itself among its own sublayers."""
+    path = copy_example(directory, "cyclic.usda")
+    layer = Sdf.Layer.FindOrOpen(str(path))
+    layer.subLayerPaths.append("./cyclic.usda")
+    layer.Save()
+    return path
+
+
+def reference_cycle(directory: Path) -> Path:
+    """a.usda references b.usda, which references a.usda."""
+    a, b = Path(directory) / "cycle_a.usda", Path(directory) / "cycle_b.usda"
+    for this, other, name in ((a, b, "A"), (b, a, "B")):
+        layer = Sdf.Layer.CreateNew(str(this))
+        prim = Sdf.CreatePrimInLayer(layer, f"/{name}")
+        prim.specifier = Sdf.SpecifierDef
+        prim.referenceList.Prepend(Sdf.Reference(f"./{other.name}"))
+        layer.defaultPrim = name
+        layer.Save()
+    return a
+
+
+def named_pipe(directory: Path) -> Path:
+    """A FIFO named like a USD file: opening it would block the batch forever."""
+    path = Path(directory) / "pipe.usda"
+    os.mkfifo(path)
+    return path
+
+
+def no_extension(directory: Path) -> Path:
+    """A good .usda whose name has no extension: USD cannot tell its format."""
+    return copy_example(directory, "character")
+
+
+def foreign_extension(directory: Path) -> Path:
+    """A good .usda named .fbx: no USD file format plugin reads that extension."""
+    return copy_example(directory, "character.fbx")
+
+
 # ----------------------------------------------------------------------------------------------
 # Nothing to rig
 
@@ -543,6 +582,11 @@ BAD_INPUTS = {
     "usda_syntax_error": usda_syntax_error,
     "missing_sublayer": missing_sublayer,
     "missing_reference": missing_reference,
+    "cyclic_sublayer": cyclic_sublayer,
+    "reference_cycle": reference_cycle,
+    "named_pipe": named_pipe,
+    "no_extension": no_extension,
+    "foreign_extension": foreign_extension,
     "no_meshes": no_meshes,
     "points_only": points_only,
     "curves_only": curves_only,

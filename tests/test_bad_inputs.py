@@ -41,7 +41,12 @@ def snapshot(directory: Path) -> dict[str, str]:
             out[os.path.relpath(os.path.join(root, d), directory)] = "<dir>"
         for f in files:
             path = os.path.join(root, f)
-            out[os.path.relpath(path, directory)] = "<link>" if os.path.islink(path) else fb.sha256(path)
+            if os.path.islink(path):
+                out[os.path.relpath(path, directory)] = "<link>"
+            elif not os.path.isfile(path):  # a pipe: reading it would block
+                out[os.path.relpath(path, directory)] = "<special>"
+            else:
+                out[os.path.relpath(path, directory)] = fb.sha256(path)
     return out
 
 

@@ -66,8 +66,17 @@ def open_stage(path: str) -> Usd.Stage:
         raise UsageError(f"{path}: no such file")
     if os.path.isdir(path):
         raise UsageError(f"{path}: is a directory, not a USD file")
+    import stat
+
+    if not stat.S_ISREG(os.stat(path).st_mode):
+        # A pipe or a device would block the read, or never end.
+        raise InputError(f"{path}: not a regular file (a pipe, socket or device)")
     if os.path.getsize(path) == 0:
         raise InputError(f"{path}: empty file")
+    extension = os.path.splitext(path)[1].lstrip(".")
+    if not extension or Sdf.FileFormat.FindByExtension(extension) is None:
+        raise InputError(f"{path}: no USD file format reads {('.' + extension) if extension else 'a file without an extension'} "
+                         "(expected .usd, .usda, .usdc or .usdz)")
     # USD reports through its diagnostic system (printed to stderr); collect instead, so that
     # a refusal is one line of ours.
     from pxr import UsdUtils
@@ -245,6 +254,10 @@ def _tf_commentary(exc) -> str:
     for marker in ("Error in ", "Coding Error in ", "Runtime Error in "):
         if marker in text and " -- " in text:
             text = text.split(" -- ", 1)[1]
+    import re
+
+    # "Error in 'Func' at line N in file F : 'reason'"
+    text = re.sub(r"^.*?Error in '[^']*' at line \d+ in file \S+ : ", "", text)
     # pxr also adds "(in 'Func' at line N of 'file')" clauses: drop them.
     import re
 
