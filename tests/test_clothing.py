@@ -1,7 +1,7 @@
 """Clothing and props over a known body: the joints must stay where the body's are.
 
-The example character is dressed in what studio characters wear -- a single-sided skirt, a cape
-hanging down the back, a hat wider than the shoulders, a staff held in a hand -- and rigged; its
+The example character is dressed in what studio characters wear -- a single-sided skirt (short and
+to mid-shin), a robe with a thickness down to the ankles, a cape hanging down the back, a hat wider than the shoulders, a staff held in a hand -- and rigged; its
 joints are scored against the example's own construction.
 """
 
@@ -34,6 +34,14 @@ def skirt(y_top=1.0, y_bottom=0.62, r_top=0.19, r_bottom=0.30, n=48, rings=8):
     i, j = np.meshgrid(np.arange(rings - 1), np.arange(n), indexing="ij")
     a, b, c, d = i * n + j, i * n + (j + 1) % n, (i + 1) * n + j, (i + 1) * n + (j + 1) % n
     return _sheet(v, np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3), np.stack([b, c, d], -1).reshape(-1, 3)]))
+
+
+def robe(y_bottom, thickness=0.015):
+    """A robe from the waist down to ``y_bottom``: a cloth of some thickness (two cone surfaces, the
+    inner one facing in), open at the hem."""
+    outer = skirt(1.0, y_bottom, 0.20, 0.37, rings=16)
+    inner = skirt(1.0, y_bottom, 0.20 - thickness, 0.37 - thickness, rings=16)
+    return trimesh.util.concatenate([outer, _sheet(inner.vertices, inner.faces[:, ::-1])])
 
 
 def cape(y_top=1.42, y_bottom=0.25, z=-0.16, half_width=0.26, cols=12, rows=16):
@@ -96,11 +104,14 @@ def bare(example_usda, truth):
     return _errors(str(example_usda), truth)
 
 
-@pytest.mark.parametrize("outfit", ["cape", "hat", "staff", "skirt"])
+@pytest.mark.parametrize("outfit", ["cape", "hat", "staff", "skirt", "long_skirt", "robe_to_the_ankles"])
 def test_clothes_and_props_leave_the_joints_in_place(outfit, tmp_path, example_usda, truth, bare):
     hand = np.asarray(truth["joints"][truth["semantic"]["r_wrist"]])
     parts = {"cape": {"Cape": cape()}, "hat": {"Hat": hat()}, "staff": {"Staff": staff(hand)},
-             "skirt": {"Skirt": skirt()}}[outfit]
+             "skirt": {"Skirt": skirt()},
+             # Hems at mid-shin and at the ankles: the legs are followed up inside to where they meet.
+             "long_skirt": {"Skirt": skirt(1.0, 0.30, 0.19, 0.36, rings=16)},
+             "robe_to_the_ankles": {"Robe": robe(0.06)}}[outfit]
     errors = _errors(_dressed(tmp_path, example_usda, parts), truth)
     mean = float(np.mean(list(errors.values())))
     worst = max(errors, key=errors.get)

@@ -192,7 +192,7 @@ _CROTCH_WINDOW = 0.12
 # put it at 0.48, a long-legged stylised figure under 0.6.
 _MAX_CROTCH = 0.7
 # A crotch lower than this (fraction of height) is no gap between the legs.
-_MIN_CROTCH = 0.04
+_MIN_CROTCH = 0.02
 
 
 def _crotch(sil: Silhouette, path: np.ndarray, center_x: float) -> int:

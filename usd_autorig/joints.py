@@ -84,7 +84,10 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap) -> Placement:
     hips = 0.5 * (joints["LeftUpLeg"] + joints["RightUpLeg"])
     # Its depth read just above the crotch the silhouette shows, inside the pelvis (at the crotch
     # the ray may pass through the gap between the legs; higher up, through a belt and a cape).
-    hips[2] = _torso_depth(scene, sil, hips[0], bmap.crotch[1] + 4 * sil.spacing)
+    # Under a long robe the first solid shell at its hem is the cloth: the hips keep the depth
+    # of the thighs' middle (the UpLegs').
+    if hips[1] <= bmap.crotch[1] + _HIDDEN_LONG:
+        hips[2] = _torso_depth(scene, sil, hips[0], bmap.crotch[1] + 4 * sil.spacing)
     joints["Hips"] = hips
 
     neck_y, head_y, neck_x, head_x = _neck_band(sil, bmap)
@@ -242,6 +245,23 @@ def _leg_chain(scene, sil, bmap, side):
         raise NotHumanoidError(f"no inside point found in the {side} leg")
     down = march(scene, entry, down_dir, STEP, follow=False, within=_within(sil), bridge=BRIDGE)
     if len(down.points) < 4:
+        # A robe to the ankles leaves only the feet in view: follow the leg up inside it instead,
+        # to where the slices widen across both legs.
+        # The silhouette's depth there is the foot's, ahead of the shin: look for the shin over
+        # the foot's whole length, just above the entry.
+        z_lo, z_hi = sil.back[sil.row(entry[1]), sil.col(entry[0])], sil.front[sil.row(entry[1]), sil.col(entry[0])]
+        ys = entry[1] + STEP * np.arange(1, 7)
+        zs = np.linspace(z_lo, z_hi, 9)[1:-1] if np.isfinite(z_lo + z_hi) else np.array([entry[2]])
+        tries = np.array([[entry[0], y, z] for y in ys for z in zs])
+        start = find_inside(scene, tries, -down_dir)
+        up = march(scene, start, -down_dir, STEP, follow=False, max_steps=int(_HIDDEN_LEG / STEP),
+                   within=_within(sil), bridge=BRIDGE) if start is not None else down
+        if start is not None and len(up.points) >= 4:
+            down = Chain(points=np.concatenate([up.points[::-1], down.points]).reshape(-1, 3),
+                         slices=tuple(up.slices[::-1]) + tuple(down.slices), stop_reason="followed up inside a robe")
+            # Above the foot, whose shell overlaps the ankle's: the upward march starts there.
+            entry = up.points[min(3, len(up.points) - 1)]
+    if len(down.points) < 4:
         raise NotHumanoidError(f"the {side} leg could not be followed down from the crotch ({down.stop_reason})")
     sole = np.array([down.points[-1][0], bmap.foot[side][1], down.points[-1][2]])
     points = _extend(down.points, sole, down_dir, at_start=False, min_gap=2 * STEP)
@@ -254,8 +274,9 @@ def _leg_chain(scene, sil, bmap, side):
 
 # A leg hidden under a skirt or a coat can go on this far above the silhouette's crotch (fraction
 # of height); a knee-length skirt hides ~0.2, and the march must not run up the torso.
-_HIDDEN_LEG = 0.2
-# The legs meet where a horizontal slice of the thigh grows this much wider than the thigh.
+_HIDDEN_LEG = 0.45
+# The legs meet where a horizontal slice of the thigh suddenly grows this much wider than the
+# thigh just below (a leg widens slowly from shin to thigh).
 _LEGS_MEET = 1.5
 
 
@@ -275,7 +296,7 @@ def _hidden_crotch(scene, entry, crotch_y) -> float:
         sl = cast_slice(scene, center, up, clip=np.inf)
         if sl.hit_share < 0.85:
             return crotch_y
-        if len(widths) >= 3 and sl.extent[0] > _LEGS_MEET * float(np.median(widths)):
+        if len(widths) >= 3 and sl.extent[0] > _LEGS_MEET * float(np.median(widths[-6:])):
             break
         widths.append(float(sl.extent[0]))
         top = center[1]
@@ -285,6 +306,9 @@ def _hidden_crotch(scene, entry, crotch_y) -> float:
     return float(top) if top > crotch_y + _HIDDEN_MARGIN else crotch_y
 
 
+# A crotch hidden this far (fraction of height) above the silhouette's is under a robe or a long
+# skirt (a tunic or a coat hides ~0.06).
+_HIDDEN_LONG = 0.15
 # Below this (fraction of height) above the silhouette's crotch, the legs' meeting point is the
 # crotch the silhouette shows.
 _HIDDEN_MARGIN = 0.03
@@ -338,6 +362,9 @@ def _leg_joints(leg: Chain, crotch_y: float):
     depth = np.array([s.extent[2] for s in leg.slices])
     y = pts[:, 1]
     shin = (y > sole + 0.3 * span) & (y < sole + 0.6 * span)
+    if shin.sum() < 3:
+        # A long skirt or a robe hides the shin: the upper half of the leg it leaves in view.
+        shin = y > sole + 0.5 * (y.max() - sole)
     ref = np.median(depth[shin]) if shin.any() else np.median(depth)
     foot = depth > _FOOT_WIDENING * ref
     # The foot is the block of widened slices at the bottom of the chain.
@@ -357,9 +384,11 @@ def _leg_joints(leg: Chain, crotch_y: float):
 
 
 def _chain_at_height(points: np.ndarray, y: float) -> np.ndarray:
+    """The chain's point at height ``y``; above or below the chain (a knee under a robe whose
+    hem the leg chain starts at), straight above or below its end."""
     order = np.argsort(points[:, 1])
     ys = points[order, 1]
-    return np.array([np.interp(y, ys, points[order, k]) for k in range(3)])
+    return np.array([np.interp(y, ys, points[order, 0]), y, np.interp(y, ys, points[order, 2])])
 
 
 def _core_depth(scene, sil, x, y) -> float:
