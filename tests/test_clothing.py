@@ -111,7 +111,7 @@ def test_clothes_and_props_leave_the_joints_in_place(outfit, tmp_path, example_u
              "skirt": {"Skirt": skirt()},
              # Hems at mid-shin and at the ankles: the legs are followed up inside to where they meet.
              "long_skirt": {"Skirt": skirt(1.0, 0.30, 0.19, 0.36, rings=16)},
-             "robe_to_the_ankles": {"Robe": robe(0.06)}}[outfit]
+             "robe_to_the_ankles": {"Robe": robe(0.045)}}[outfit]
     errors = _errors(_dressed(tmp_path, example_usda, parts), truth)
     mean = float(np.mean(list(errors.values())))
     worst = max(errors, key=errors.get)

@@ -244,7 +244,7 @@ def _leg_chain(scene, sil, bmap, side):
     if entry is None:
         raise NotHumanoidError(f"no inside point found in the {side} leg")
     down = march(scene, entry, down_dir, STEP, follow=False, within=_within(sil), bridge=BRIDGE)
-    if len(down.points) < 4:
+    if len(down.points) < _FEET_ONLY:
         # A robe to the ankles leaves only the feet in view: follow the leg up inside it instead,
         # to where the slices widen across both legs.
         # The silhouette's depth there is the foot's, ahead of the shin: look for the shin over
@@ -272,9 +272,12 @@ def _leg_chain(scene, sil, bmap, side):
     return down, entry
 
 
-# A leg hidden under a skirt or a coat can go on this far above the silhouette's crotch (fraction
-# of height); a knee-length skirt hides ~0.2, and the march must not run up the torso.
-_HIDDEN_LEG = 0.45
+# A leg followed down for fewer slices than this (5 % of height) shows only its foot under the hem.
+_FEET_ONLY = 7
+# A leg hidden under a skirt, a coat or a robe can go on this far above the silhouette's crotch
+# (fraction of height): a knee-length skirt hides ~0.2, a robe to the ankles ~0.45.  The march
+# stops where the slice widens across both legs; one that never widens is no hidden crotch.
+_HIDDEN_LEG = 0.55
 # The legs meet where a horizontal slice of the thigh suddenly grows this much wider than the
 # thigh just below (a leg widens slowly from shin to thigh).
 _LEGS_MEET = 1.5
