@@ -107,7 +107,7 @@ def detect_frame(
         fwd = np.asarray(forward, dtype=np.float64)
         fwd = fwd - (fwd @ up_vec) * up_vec
         if np.linalg.norm(fwd) < 1e-9:
-            raise UsageError(f"--forward is parallel to up")
+            raise UsageError("--forward is parallel to up")
         fwd /= np.linalg.norm(fwd)
         source = "given"
     else:

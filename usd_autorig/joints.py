@@ -245,21 +245,11 @@ def _leg_chain(scene, sil, bmap, side):
         raise NotHumanoidError(f"no inside point found in the {side} leg")
     down = march(scene, entry, down_dir, STEP, follow=False, within=_within(sil), bridge=BRIDGE)
     if len(down.points) < _FEET_ONLY:
-        # A robe to the ankles leaves only the feet in view: follow the leg up inside it instead,
-        # to where the slices widen across both legs.
-        # The silhouette's depth there is the foot's, ahead of the shin: look for the shin over
-        # the foot's whole length, just above the entry.
-        z_lo, z_hi = sil.back[sil.row(entry[1]), sil.col(entry[0])], sil.front[sil.row(entry[1]), sil.col(entry[0])]
-        ys = entry[1] + STEP * np.arange(1, 7)
-        zs = np.linspace(z_lo, z_hi, 9)[1:-1] if np.isfinite(z_lo + z_hi) else np.array([entry[2]])
-        tries = np.array([[entry[0], y, z] for y in ys for z in zs])
-        start = find_inside(scene, tries, -down_dir)
-        up = march(scene, start, -down_dir, STEP, follow=False, max_steps=int(_HIDDEN_LEG / STEP),
-                   within=_within(sil), bridge=BRIDGE) if start is not None else down
-        if start is not None and len(up.points) >= 4:
+        up = _leg_up_inside(scene, sil, entry)
+        if up is not None:
             down = Chain(points=np.concatenate([up.points[::-1], down.points]).reshape(-1, 3),
                          slices=tuple(up.slices[::-1]) + tuple(down.slices), stop_reason="followed up inside a robe")
-            # Above the foot, whose shell overlaps the ankle's: the upward march starts there.
+            # Above the foot, whose shell overlaps the ankle's: the hidden crotch is looked for from there.
             entry = up.points[min(3, len(up.points) - 1)]
     if len(down.points) < 4:
         raise NotHumanoidError(f"the {side} leg could not be followed down from the crotch ({down.stop_reason})")
@@ -270,6 +260,27 @@ def _leg_chain(scene, sil, bmap, side):
         slices = down.slices + (down.slices[-1],)
         down = Chain(points=points, slices=slices, stop_reason=down.stop_reason + "; extended to the sole")
     return down, entry
+
+
+def _leg_up_inside(scene, sil, entry):
+    """A robe to the ankles leaves only the feet in view: the leg followed up inside it from just
+    above the foot, to where the slices widen across both legs; None if no shin is found there.
+
+    The silhouette's depth at the entry is the foot's, ahead of the shin: the shin is looked for
+    over the foot's whole length.
+    """
+    r = int(np.clip(sil.row(entry[1]), 0, sil.shape[0] - 1))
+    c = int(np.clip(sil.col(entry[0]), 0, sil.shape[1] - 1))
+    z_lo, z_hi = sil.back[r, c], sil.front[r, c]
+    zs = np.linspace(z_lo, z_hi, 9)[1:-1] if np.isfinite(z_lo + z_hi) else np.array([entry[2]])
+    yy, zz = np.meshgrid(entry[1] + STEP * np.arange(1, 7), zs, indexing="ij")
+    tries = np.stack([np.full(yy.size, entry[0]), yy.ravel(), zz.ravel()], axis=1)
+    up_dir = np.array([0.0, 1.0, 0.0])
+    start = find_inside(scene, tries, up_dir)
+    if start is None:
+        return None
+    up = march(scene, start, up_dir, STEP, follow=False, max_steps=int(_HIDDEN_LEG / STEP), within=_within(sil), bridge=BRIDGE)
+    return up if len(up.points) >= 4 else None
 
 
 # A leg followed down for fewer slices than this (5 % of height) shows only its foot under the hem.

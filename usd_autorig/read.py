@@ -8,6 +8,9 @@ wrong, never silently repaired: a rig built on repaired geometry would not match
 
 from __future__ import annotations
 
+import os
+import re
+import stat
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -60,14 +63,10 @@ class CharacterMesh:
 
 def open_stage(path: str) -> Usd.Stage:
     """Open a stage for reading, with payloads loaded; refuse it in one line if it is broken."""
-    import os
-
     if not os.path.exists(path):
         raise UsageError(f"{path}: no such file")
     if os.path.isdir(path):
         raise UsageError(f"{path}: is a directory, not a USD file")
-    import stat
-
     if not stat.S_ISREG(os.stat(path).st_mode):
         # A pipe or a device would block the read, or never end.
         raise InputError(f"{path}: not a regular file (a pipe, socket or device)")
@@ -254,13 +253,9 @@ def _tf_commentary(exc) -> str:
     for marker in ("Error in ", "Coding Error in ", "Runtime Error in "):
         if marker in text and " -- " in text:
             text = text.split(" -- ", 1)[1]
-    import re
-
     # "Error in 'Func' at line N in file F : 'reason'"
     text = re.sub(r"^.*?Error in '[^']*' at line \d+ in file \S+ : ", "", text)
     # pxr also adds "(in 'Func' at line N of 'file')" clauses: drop them.
-    import re
-
     text = re.sub(r"\(in '[^']*' at line \d+ of '[^']*'\)", "", text)
     text = re.sub(r"\s+", " ", text).strip(" -:")
     return _first_line(text)
