@@ -298,20 +298,9 @@ def main(argv=None) -> int:
         ap.error("--runs must be at least 1")
 
     directory = common.shared_assets_dir(args.assets)
-    try:
-        assets = common.find_assets(directory)
-    except FileNotFoundError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    assets = common.assets_for_run(directory)
+    if assets is None or (args.predictor == "rig" and not common.pipeline_importable()):
         return 2
-    if not assets:
-        print(f"error: {directory}: no NAME.joints.json + NAME.usda characters", file=sys.stderr)
-        return 2
-    if args.predictor == "rig":
-        try:
-            import usd_autorig.pipeline  # noqa: F401
-        except ImportError as exc:
-            print(f"error: usd_autorig.pipeline cannot be imported ({exc})", file=sys.stderr)
-            return 2
     if args.variants:
         from benchmarks import variants
 

@@ -48,6 +48,38 @@ def has_shared_assets(directory: str | Path | None = None) -> bool:
     return d.is_dir() and any(d.glob("*.joints.json"))
 
 
+def assets_for_run(path: str | Path | None, with_weights: bool = False) -> list[Asset] | None:
+    """The characters a benchmark run reads, or None once the reason there are none is printed
+    (a missing folder, no characters, no artist weights when ``with_weights``)."""
+    import sys
+
+    directory = shared_assets_dir(path)
+    try:
+        assets = find_assets(directory)
+    except FileNotFoundError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return None
+    if with_weights and not any(a.weights is not None for a in assets):
+        print(f"error: {directory}: no character with NAME.joints.json + NAME.usda + NAME.weights.npz", file=sys.stderr)
+        return None
+    if not assets:
+        print(f"error: {directory}: no NAME.joints.json + NAME.usda characters", file=sys.stderr)
+        return None
+    return assets
+
+
+def pipeline_importable() -> bool:
+    """Whether usd_autorig.pipeline imports; if not, the reason is printed."""
+    import sys
+
+    try:
+        import usd_autorig.pipeline  # noqa: F401
+    except ImportError as exc:
+        print(f"error: usd_autorig.pipeline cannot be imported ({exc})", file=sys.stderr)
+        return False
+    return True
+
+
 def find_assets(directory: str | Path | None = None) -> list[Asset]:
     """Every character in a folder (a NAME.joints.json with its NAME.usda), sorted by name."""
     d = shared_assets_dir(directory)

@@ -348,18 +348,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     directory = common.shared_assets_dir(args.assets)
-    try:
-        assets = common.find_assets(directory)
-    except FileNotFoundError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    if not any(a.weights is not None for a in assets):
-        print(f"error: {directory}: no character with NAME.joints.json + NAME.usda + NAME.weights.npz", file=sys.stderr)
-        return 2
-    try:
-        import usd_autorig.pipeline  # noqa: F401
-    except ImportError as exc:
-        print(f"error: usd_autorig.pipeline cannot be imported ({exc})", file=sys.stderr)
+    assets = common.assets_for_run(directory, with_weights=True)
+    if assets is None or not common.pipeline_importable():
         return 2
 
     rows, summary = run(assets)
