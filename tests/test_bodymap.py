@@ -107,3 +107,45 @@ def test_without_a_seam_in_depth_no_arm_is_invented():
     # Arm and torso flush in depth: nothing parts them, and the body map says so.
     with pytest.raises(NotHumanoidError, match="no armpit"):
         bodymap.body_map(figure(0.08))
+
+
+def arms_to_the_floor(belt_z):
+    """A chibi with its arms hanging against the body down to the floor: the hands, wider than the
+    arms, behind the legs; a belt wider than the torso over the arms' contact with it (``belt_z``
+    its front); the contact's top (the armpit) at 0.43."""
+    boxes = [
+        (-0.22, -0.08, 0.0, 0.26, 0.03),  # right hand, behind the right leg
+        (0.08, 0.22, 0.0, 0.26, 0.03),  # left hand
+        (-0.10, -0.02, 0.0, 0.30, 0.05),  # right leg
+        (0.02, 0.10, 0.0, 0.30, 0.05),  # left leg
+        (-0.16, 0.16, 0.30, 0.45, 0.08),  # torso
+        (-0.04, 0.04, 0.45, 0.48, 0.08),  # neck
+        (-0.14, 0.14, 0.48, 1.0, 0.10),  # head
+        (0.16, 0.22, 0.26, 0.43, 0.12),  # left arm, in front of the torso's side
+        (-0.22, -0.16, 0.26, 0.43, 0.12),  # right arm
+        (-0.24, 0.24, 0.26, 0.31, belt_z),  # the belt, drawn over the arms
+    ]
+    return make_silhouette(boxes)
+
+
+def test_an_arm_whose_contact_a_belt_hides_is_cut_free_behind_the_belt():
+    # Below the belt the seam is the leg's edge in front of the hand, above it the arm's edge in
+    # front of the torso, six hundredths further out than a seam can turn in the belt's height:
+    # the seam is bridged behind the belt.
+    sil = arms_to_the_floor(belt_z=0.16)
+    bmap = bodymap.body_map(sil)
+    assert len(bmap.notes) == 2
+    for side, sign in (("left", 1), ("right", -1)):
+        assert bmap.armpit[side][1] == pytest.approx(0.43, abs=0.02)
+        assert sign * bmap.armpit[side][0] == pytest.approx(0.16, abs=0.02)
+        assert bmap.hand[side][1] < 0.02
+    # Across the chest the arm is apart from the torso.
+    r = int(sil.row(0.38))
+    assert not sil.mask[r, int(sil.col(0.0)) : int(sil.col(0.19)) + 1].all()
+
+
+def test_a_band_flush_with_the_torso_is_not_bridged():
+    # The same band at the torso's own depth (a hip, not a belt in front): nothing lies in front
+    # of the contact, the seam under it stops there, and no arm is invented.
+    with pytest.raises(NotHumanoidError, match="no armpit"):
+        bodymap.body_map(arms_to_the_floor(belt_z=0.08))

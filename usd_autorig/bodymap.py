@@ -48,7 +48,7 @@ from scipy import ndimage
 from skimage import measure
 
 from .errors import NotHumanoidError
-from .silhouette import Silhouette, depth_seams, nearest_run, row_runs
+from .silhouette import SEAM_STEP, Silhouette, depth_seams, nearest_run, row_runs
 
 # Arc length (fraction of height) over which the outline's heading is read: longer than a belt or
 # a hem jog, shorter than a forearm.
@@ -393,6 +393,9 @@ _EDGES_DIVERGE = 35.0
 _SEAM_ALONG_ARM = np.cos(np.radians(45.0))
 # At most this many seams per side are cut to see whether they free an arm.
 _SEAM_TRIALS = 6
+# A part lying in front of an arm's contact with the body (a belt wider than the torso) hides it over
+# a band at most this tall (fraction of height: a chibi's belt is 0.05, an adult's 0.03).
+_OCCLUDER_BAND = 0.08
 # Past its first rows the seam stays this many pixels inside the silhouette: the cut opens to the
 # outside only where it starts, and the arm stays joined to the body at the shoulder.
 _SEAM_INSET = 3
@@ -427,8 +430,11 @@ def _free_arm(sil: Silhouette, walk: _Walk, evidence: np.ndarray, tiers, side: s
     left in ``sil.mask``; or None, the mask unchanged.
     """
     sign = SIGN[side]
-    for starts in tiers:  # two at most
-        for seam in _seams(sil, evidence, starts, sign, crotch_y, walk.center_x):  # a few
+    # Seams bridged behind a part in front of them are tried last: for an arm against the body
+    # from the shoulder down, and only where no seam in plain view frees it.
+    rounds = [(starts, False) for starts in tiers] + ([(starts, True) for starts in tiers] if hanging else [])
+    for starts, bridged in rounds:  # four at most
+        for seam in _seams(sil, evidence, starts, sign, crotch_y, walk.center_x, bridged):  # a few
             kept = sil.mask.copy()
             _cut(sil.mask, seam)
             try:
@@ -454,18 +460,77 @@ def _touches(sil: Silhouette, side: np.ndarray, evidence: np.ndarray) -> list:
     return [side[(a + b - 1) // 2] for a, b in edges]
 
 
-def _seams(sil: Silhouette, evidence: np.ndarray, starts, sign: float, crotch_y: float, center_x: float) -> list:
+def _seams(sil: Silhouette, evidence: np.ndarray, starts, sign: float, crotch_y: float, center_x: float,
+           bridged: bool = False) -> list:
     """The seams up from ``starts`` that end above the crotch, one per top (from its highest start:
     seams from lower starts that run into the same seam only add a cut along the leg), lowest
-    first."""
+    first; or, ``bridged``, only those that go on behind a part lying in front of them
+    (``_across_occluders``)."""
     by_top = {}
-    for seam in _arm_seams(sil, evidence, starts, sign, center_x):
+    seams = _arm_seams(sil, evidence, starts, sign, center_x)
+    if bridged:
+        seams = _across_occluders(sil, evidence, seams, sign, center_x)
+    for seam in seams:
         if _seam_top(sil, seam)[1] <= crotch_y + _ARMPIT_ABOVE_CROTCH:
             continue
         top = (int(seam[0][-1]) // 3, int(seam[1][-1]) // 3)
         if top not in by_top or seam[0][0] > by_top[top][0][0]:
             by_top[top] = seam
     return sorted(by_top.values(), key=lambda seam: seam[0][0])[:_SEAM_TRIALS]
+
+
+def _occluder_edges(sil: Silhouette):
+    """Pixels just under and just over a part lying in front across the silhouette's rows (a belt):
+    going up a column, the first shell's depth steps nearer (under) or back (over)."""
+    k = SEAM_STEP * sil.spacing
+    z = np.where(sil.mask, sil.shell[..., 0], np.nan)
+    with np.errstate(invalid="ignore"):
+        nearer_above = np.zeros(sil.shape, dtype=bool)
+        nearer_above[:-1] = z[1:] - z[:-1] > k
+        nearer_below = np.zeros(sil.shape, dtype=bool)
+        nearer_below[1:] = z[:-1] - z[1:] > k
+    return nearer_above, nearer_below
+
+
+def _across_occluders(sil: Silhouette, evidence: np.ndarray, seams: list, sign: float, center_x: float) -> list:
+    """The seams that stop under a part lying in front of the contact, carried on above it.
+
+    A belt wider than the torso, or a forearm held across it, hides the seam between arm and body
+    over a band of rows: under it the first shell is the occluder's, smooth across the contact.  A
+    seam whose top lies just under such a band (its lower edge, ``_occluder_edges``) is joined by a
+    straight bridge to the best seam that starts on the band's upper edge within ``_OCCLUDER_BAND``
+    above and to either side (the arm's edge may step out behind the occluder, as where a slab
+    hand is wider than the forearm).  Nothing else is bridged: with no band in front, a seam ends
+    where its evidence does.
+    """
+    under, over = _occluder_edges(sil)
+    h, w = sil.shape
+    band = int(np.ceil(_OCCLUDER_BAND / sil.spacing))
+    side_cols = sign * (sil.x0 + np.arange(w) * sil.spacing - center_x) > 0
+    # Where a seam begins over the band: the upper edge with a depth seam within a few rows above.
+    seam_above = np.zeros(sil.shape, dtype=bool)
+    for d in range(_SEAM_INSET + 1):  # a few rows
+        seam_above[: h - d] |= evidence[d:]
+    seam_above = ndimage.binary_dilation(seam_above, structure=np.ones((1, 3)))
+    begins = over & seam_above & side_cols[None, :]
+    joined = []
+    for rows, cols in seams:  # a few
+        r, c = int(rows[-1]), int(cols[-1])
+        lo_r, hi_r = r, min(r + 1 + 2 * _SEAM_INSET, h)
+        if not under[lo_r:hi_r, max(c - 1, 0) : c + 2].any():
+            continue
+        rr, cc = np.nonzero(begins[lo_r : min(r + band, h), max(c - band, 0) : c + band + 1])
+        if len(rr) == 0:
+            continue
+        rr, cc = rr + lo_r, cc + max(c - band, 0)
+        above = _arm_seams(sil, evidence, sil.xy(rr, cc), sign, center_x)
+        if not above:
+            continue
+        up_rows, up_cols = max(above, key=lambda seam: int(evidence[seam].sum()))
+        gap = np.arange(r + 1, up_rows[0])
+        bridge = np.rint(np.interp(gap, [r, up_rows[0]], [c, up_cols[0]])).astype(int)
+        joined.append((np.concatenate([rows, gap, up_rows]), np.concatenate([cols, bridge, up_cols])))
+    return joined
 
 
 def _arm_seams(sil: Silhouette, evidence: np.ndarray, starts, sign: float, center_x: float) -> list:
