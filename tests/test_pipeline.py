@@ -99,3 +99,26 @@ def test_every_shared_character_writes_a_valid_rig(shared_assets, tmp_path):
         if errors or error > 1e-4:
             problems[name] = (errors[:3], error)
     assert not problems, problems
+
+
+def test_hips_lie_in_the_middle_of_the_pelvis(shared_assets):
+    """Front to back, the Hips joint sits in the middle third of the body at its height, wherever
+    the body there is a pelvis and not a lone spine (a skeleton's): a belt worn as a ring round
+    the waist once put it in the belt behind the back (Kenney's minis)."""
+    from usd_autorig.raycast import RayScene
+
+    placed = {}
+    for usda in sorted(shared_assets.glob("*.usda")):
+        result = rig(open_stage(str(usda)), RigOptions(weights=False))
+        local = result.frame.to_local(result.character.vertices)
+        scene = RayScene(local, result.character.faces[result.character.shaping_faces])
+        hips = result.frame.to_local(result.skeleton.positions[result.skeleton.index("Hips")][None])[0]
+        z_front = local[:, 2].max() + 1.0
+        # A little above the joint: at the crotch's own height the ray may pass between the legs.
+        _, distance, _ = scene.all_hits(np.array([[hips[0], hips[1] + 0.03, z_front]]), np.array([[0.0, 0.0, -1.0]]))
+        front, back = z_front - distance.min(), z_front - distance.max()
+        if front - back > 0.05:
+            placed[usda.stem] = float((front - hips[2]) / (front - back))
+    assert len(placed) >= 19
+    outside = {name: round(at, 2) for name, at in placed.items() if not 1 / 3 <= at <= 2 / 3}
+    assert not outside, outside

@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 from skimage.draw import polygon
 
 from . import template
@@ -33,6 +34,9 @@ from .slices import Chain, cast_slice, find_inside, march
 STEP = 0.008
 # Widest gap between two parts of a limb the march steps over (a robot's knee), fraction of height.
 BRIDGE = 0.06
+# Pixels by which an arm's march may stray outside the arm's own region (its closing line at the
+# armpit is straight, the barycenters of a round shoulder are not).
+_REGION_MARGIN = 3
 # The foot starts where a leg slice reaches this much further (forward-back extent) than the shin.
 _FOOT_WIDENING = 1.35
 
@@ -81,13 +85,12 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap) -> Placement:
         joints[f"{prefix}ToeBase"] = toe
         joints[f"{prefix}Toe_End"] = toe_end
 
+    # Between the hip joints, at the thighs' depth.  Not read along a frontal ray through the
+    # pelvis: a belt worn as a ring round the waist, a cape or a robe's cloth make the shells
+    # along it pair up wrongly (their "thickest shell" lies in the belt, behind the back), while
+    # the leg chains are each inside a thigh.  Measured over the shared characters, the thighs'
+    # depth is as near the artists' hips as the pelvis ray or nearer on every one.
     hips = 0.5 * (joints["LeftUpLeg"] + joints["RightUpLeg"])
-    # Its depth read just above the crotch the silhouette shows, inside the pelvis (at the crotch
-    # the ray may pass through the gap between the legs; higher up, through a belt and a cape).
-    # Under a long robe the first solid shell at its hem is the cloth: the hips keep the depth
-    # of the thighs' middle (the UpLegs').
-    if hips[1] <= bmap.crotch[1] + _HIDDEN_LONG:
-        hips[2] = _torso_depth(scene, sil, hips[0], bmap.crotch[1] + 4 * sil.spacing)
     joints["Hips"] = hips
 
     neck_y, head_y, neck_x, head_x = _neck_band(sil, bmap)
@@ -136,7 +139,11 @@ def _arm_chain(scene, sil, bmap, side):
     # A short march (a glove or a bracer of its own with a gap before it) is prolonged to the
     # hand tip below; the silhouette vouches for the arm's extent.
     anchor = np.array([armpit[0], armpit[1], entry[2]])
-    inward = march(scene, entry, -out_dir, STEP, until=lambda p: (p - anchor) @ out_dir < 0, within=within, bridge=BRIDGE)
+    # Back in toward the body the march stays in the arm's own part of the silhouette: where a
+    # hanging arm runs into the torso's shells behind a belt, the fans reach into the torso and
+    # the barycenters would walk off along the belt.
+    in_arm = _within(sil, ndimage.binary_dilation(region, iterations=_REGION_MARGIN))
+    inward = march(scene, entry, -out_dir, STEP, until=lambda p: (p - anchor) @ out_dir < 0, within=in_arm, bridge=BRIDGE)
     points = np.concatenate([inward.points[::-1], outward.points])
     slices = tuple(inward.slices[::-1]) + tuple(outward.slices)
     # Where a march stopped short (a shoulder pad, a glove cuff widens the slice), the arm still
@@ -320,9 +327,6 @@ def _hidden_crotch(scene, entry, crotch_y) -> float:
     return float(top) if top > crotch_y + _HIDDEN_MARGIN else crotch_y
 
 
-# A crotch hidden this far (fraction of height) above the silhouette's is under a robe or a long
-# skirt (a tunic or a coat hides ~0.06).
-_HIDDEN_LONG = 0.15
 # Below this (fraction of height) above the silhouette's crotch, the legs' meeting point is the
 # crotch the silhouette shows.
 _HIDDEN_MARGIN = 0.03
@@ -349,10 +353,12 @@ def _leg_column(sil, foot, y_top) -> float:
     return float(sil.x0 + 0.5 * (lo + hi - 1) * sil.spacing)
 
 
-def _within(sil):
+def _within(sil, mask=None):
+    mask = sil.mask if mask is None else mask
+
     def inside(point):
         r, c = int(sil.row(point[1])), int(sil.col(point[0]))
-        return 0 <= r < sil.shape[0] and 0 <= c < sil.shape[1] and bool(sil.mask[r, c])
+        return 0 <= r < sil.shape[0] and 0 <= c < sil.shape[1] and bool(mask[r, c])
 
     return inside
 
