@@ -249,3 +249,17 @@ def test_variant_cache_reuses_by_content(shared_dir, tmp_path):
     assert variants.cached_variant(asset, 70, tmp_path).usda != first.usda
     eligible = [a.name for a in common.find_assets(shared_dir) if variants.eligible(a.joints())]
     assert "KayKit_Knight" in eligible and "CesiumMan" not in eligible  # A-pose: no variant
+
+
+def test_issue_3_figures_on_the_characters_and_their_lowered_arm_variants(shared_dir, tmp_path):
+    """The acceptance of issue 3, as the benchmark measures it: every shared character and every
+    lowered-arm variant rigged, facing the right way, the mean of their mean core-joint errors at
+    most 4 % of height and none above 10 %."""
+    out = tmp_path / "acc.json"
+    assert accuracy.main(["--variants", "--json", str(out)]) == 0
+    summary = json.loads(out.read_text())["summary"]["all"]
+    assert summary["characters"] == 52
+    assert summary["failed"] == 0, summary["failed_names"]
+    assert summary["forward_agreed"] == summary["forward_checked"] == 52
+    assert summary["mean"] <= 4.0
+    assert summary["max_mean"] <= 10.0, summary["max_mean_name"]
