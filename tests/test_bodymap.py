@@ -149,3 +149,28 @@ def test_a_band_flush_with_the_torso_is_not_bridged():
     # of the contact, the seam under it stops there, and no arm is invented.
     with pytest.raises(NotHumanoidError, match="no armpit"):
         bodymap.body_map(arms_to_the_floor(belt_z=0.08))
+
+
+def test_a_waist_gap_open_on_one_side_is_no_armpit():
+    # Chest and pelvis built apart, the gap between them open on the left: the side path runs
+    # across the waist and out along the chest's underside, which is no arm of the left side.
+    # Arms at 60 degrees below horizontal, drawn as stacked boxes stepping out and down.
+    boxes = [
+        (-0.12, -0.02, 0.0, 0.45, 0.05),  # right leg
+        (0.02, 0.12, 0.0, 0.45, 0.05),  # left leg
+        (-0.13, 0.13, 0.45, 0.55, 0.08),  # pelvis
+        (-0.15, 0.15, 0.58, 0.80, 0.08),  # chest, above a gap from 0.55 to 0.58
+        (-0.13, -0.09, 0.55, 0.58, 0.08),  # what joins them, on the right only
+        (-0.04, 0.04, 0.80, 0.84, 0.08),  # neck
+        (-0.09, 0.09, 0.84, 1.0, 0.10),  # head
+    ]
+    for k in range(14):  # the arms: boxes a little lower and further out each
+        y1 = 0.80 - 0.025 * k
+        for sign in (1, -1):
+            x0, x1 = 0.15 + 0.0144 * k, 0.20 + 0.0144 * k
+            boxes.append((min(sign * x0, sign * x1), max(sign * x0, sign * x1), y1 - 0.06, y1, 0.08))
+    bmap = bodymap.body_map(make_silhouette(boxes))
+    for side, sign in (("left", 1), ("right", -1)):
+        assert sign * bmap.armpit[side][0] > 0.1
+        assert bmap.armpit[side][1] > 0.6
+        assert bmap.hand[side][1] < 0.5

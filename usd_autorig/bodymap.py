@@ -109,7 +109,7 @@ def body_map(sil: Silhouette, where: str = "") -> BodyMap:
     arms, notes = {}, []
     for side in SIDES:
         sign = SIGN[side]
-        arm, turns = _outline_arm(sil, walk.side_path[side], sign, crotch_y)
+        arm, turns = _outline_arm(sil, walk.side_path[side], sign, crotch_y, walk.center_x)
         if arm is not None:
             arms[side] = arm
             if not _arm_end_only(walk.side_path[side], arm, sign):
@@ -281,15 +281,19 @@ def _foot(path: np.ndarray, i_crotch: int, direction: int, crotch_y: float, spac
     return int(order[lowest[len(lowest) // 2]])
 
 
-def _outline_arm(sil: Silhouette, side: np.ndarray, sign: float, crotch_y: float):
+def _outline_arm(sil: Silhouette, side: np.ndarray, sign: float, crotch_y: float, center_x: float):
     """The armpit and hand tip the outline shows, or None; and every turn out of the side path,
     at any height (where the seam of an arm lying against the body may start).
 
     The armpit is the first turn out of the side path that leads along a whole arm: a rib, a belt
-    buckle or a hip plate turns out too, but comes back within a few centimetres.
+    buckle or a hip plate turns out too, but comes back within a few centimetres.  And it lies on
+    its own side of the body's middle: a gap between a chest and a pelvis built apart, open on one
+    side, leads the side path across the waist and out again along the gap's top.
     """
     turns = [point for _, point in _armpits(side, sign, -np.inf)]
     for i_armpit, point in _armpits(side, sign, crotch_y):
+        if sign * (point[0] - center_x) <= 0:
+            continue
         tip = _hand(sil, side, i_armpit, sign)
         if np.linalg.norm(tip - point) >= _MIN_ARM_REACH:
             return (point, tip), turns
