@@ -103,3 +103,65 @@ def test_mesh_nested_under_a_mesh_is_refused(tmp_path):
     inner.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
     with pytest.raises(InputError, match="/Root/Moved/Quad/Inner.*nested under the gprim /Root/Moved/Quad"):
         read.read_character(stage)
+
+
+def _example_copy(tmp_path, edit):
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parent.parent / "examples" / "capsule_hero.usda"
+    path = tmp_path / "hero.usda"
+    source = Usd.Stage.Open(str(example))  # held: its layer must outlive the transfer
+    stage = Usd.Stage.CreateNew(str(path))
+    stage.GetRootLayer().TransferContent(source.GetRootLayer())
+    edit(stage)
+    stage.GetRootLayer().Save()
+    return example, path
+
+
+@pytest.mark.parametrize("start", [None, 5.0])
+def test_meshes_with_only_time_samples_are_read_at_their_first_time(tmp_path, start):
+    """A cache exported from an animation package has no default values: read at the default time
+    it has no points at all.  It is read at the stage's start time, else its earliest sample."""
+    body = "/CapsuleHero/Geo/Body"
+
+    def to_samples(stage):
+        points = UsdGeom.Mesh(stage.GetPrimAtPath(body)).GetPointsAttr()
+        rest = points.Get()
+        points.Clear()
+        points.Set(rest, 5.0)
+        points.Set([p * 2 for p in rest], 10.0)  # an animation after the rest frame
+        if start is not None:
+            stage.SetStartTimeCode(start)
+            stage.SetEndTimeCode(10.0)
+
+    example, path = _example_copy(tmp_path, to_samples)
+    want = read.read_character(Usd.Stage.Open(str(example)))
+    got = read.read_character(Usd.Stage.Open(str(path)))
+    assert got.time == 5.0 and any("time 5" in note for note in got.notes)
+    np.testing.assert_allclose(got.vertices, want.vertices, atol=1e-6)
+    # Asked for, a time is kept; the default time still reads a stage with default values.
+    assert read.read_character(Usd.Stage.Open(str(path)), time=10.0).time == 10.0
+    assert want.time is None and want.notes == ()
+
+
+def test_hole_faces_shape_nothing_and_all_holes_is_refused(tmp_path):
+    head = "/CapsuleHero/Geo/Head"
+
+    def half_holes(stage):
+        mesh = UsdGeom.Mesh(stage.GetPrimAtPath(head))
+        mesh.CreateHoleIndicesAttr(list(range(0, len(mesh.GetFaceVertexCountsAttr().Get()), 2)))
+
+    example, path = _example_copy(tmp_path, half_holes)
+    whole = read.read_character(Usd.Stage.Open(str(example)))
+    holed = read.read_character(Usd.Stage.Open(str(path)))
+    head_tris = lambda ch: len(ch.parts[[p.path for p in ch.parts].index(head)].triangles)  # noqa: E731
+    assert head_tris(holed) == head_tris(whole) // 2
+    assert len(holed.vertices) == len(whole.vertices)  # the points are still bound
+
+    def all_holes(stage):
+        mesh = UsdGeom.Mesh(stage.GetPrimAtPath(head))
+        mesh.CreateHoleIndicesAttr(list(range(len(mesh.GetFaceVertexCountsAttr().Get()))))
+
+    _, path = _example_copy(tmp_path, all_holes)
+    with pytest.raises(InputError, match=f"{head}: every face is a hole"):
+        read.read_character(Usd.Stage.Open(str(path)))

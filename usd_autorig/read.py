@@ -105,7 +105,6 @@ def read_character(
 ) -> CharacterMesh:
     """Read every mesh under ``root`` (default: the whole stage) into one world-space mesh."""
     source = stage.GetRootLayer().identifier
-    timecode = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
     if root is None:
         root_prim = stage.GetPseudoRoot()
     else:
@@ -114,6 +113,12 @@ def read_character(
         root_prim = stage.GetPrimAtPath(root)
         if not root_prim or not root_prim.IsValid():
             raise UsageError(f"{source}: no prim at {root}")
+    notes = []
+    if time is None:
+        time = rest_time(stage, root_prim)
+        if time is not None:
+            notes.append(f"the meshes have only time samples: read at time {time:g}")
+    timecode = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
 
     xform_cache = UsdGeom.XformCache(timecode)
     parts: list[MeshPart] = []
@@ -147,7 +152,36 @@ def read_character(
         root_path=str(root_prim.GetPath()),
         source=source,
         time=time,
+        notes=tuple(notes),
     )
+
+
+def rest_time(stage: Usd.Stage, root_prim: Usd.Prim) -> float | None:
+    """The time to read a character at when none is asked for: None (the default time) unless some
+    mesh's points, faces or transform have time samples but no default value -- a cache exported
+    from an animation package -- and then the stage's start time, else the earliest sample.
+
+    Read at the default time, such a mesh has no points at all.
+    """
+    earliest = []
+    prims = list(Usd.PrimRange(root_prim, Usd.TraverseInstanceProxies()))
+    ancestor = root_prim.GetParent()
+    while ancestor and not ancestor.IsPseudoRoot():
+        prims.append(ancestor)
+        ancestor = ancestor.GetParent()
+    for prim in prims:  # the character's prims, a handful to a few thousand
+        attrs = []
+        if prim.IsA(UsdGeom.Mesh):
+            mesh = UsdGeom.Mesh(prim)
+            attrs += [mesh.GetPointsAttr(), mesh.GetFaceVertexCountsAttr(), mesh.GetFaceVertexIndicesAttr()]
+        if prim.IsA(UsdGeom.Xformable):
+            attrs += [op.GetAttr() for op in UsdGeom.Xformable(prim).GetOrderedXformOps()]
+        for attr in attrs:  # a few per prim
+            if attr and attr.GetNumTimeSamples() and attr.Get(Usd.TimeCode.Default()) is None:
+                earliest.append(attr.GetTimeSamples()[0])
+    if not earliest:
+        return None
+    return float(stage.GetStartTimeCode()) if stage.HasAuthoredTimeCodeRange() else float(min(earliest))
 
 
 def _read_mesh(prim: Usd.Prim, timecode, xform_cache, source: str) -> MeshPart | None:
@@ -183,6 +217,16 @@ def _read_mesh(prim: Usd.Prim, timecode, xform_cache, source: str) -> MeshPart |
             f"{where}: faceVertexIndices out of range (points: {len(points)}, max index {int(indices.max())})"
         )
     triangles = triangulate(counts, indices)
+    holes = mesh.GetHoleIndicesAttr().Get(timecode)
+    if holes is not None and len(holes):
+        # Faces a renderer leaves out shape nothing; their points are still bound.
+        holes = np.asarray(holes, dtype=np.int64)
+        if holes.min() < 0 or holes.max() >= len(counts):
+            raise InputError(f"{where}: holeIndices out of range (faces: {len(counts)}, max index {int(holes.max())})")
+        kept = ~np.isin(np.repeat(np.arange(len(counts)), counts - 2), holes)
+        if not kept.any():
+            raise InputError(f"{where}: every face is a hole (holeIndices)")
+        triangles = triangles[kept]
     if mesh.GetOrientationAttr().Get(timecode) == UsdGeom.Tokens.leftHanded:
         triangles = triangles[:, ::-1]
     matrix = np.asarray(xform_cache.GetLocalToWorldTransform(prim), dtype=np.float64)
