@@ -399,6 +399,57 @@ def nan_point(directory: Path) -> Path:
     return edit_example(directory, "nan_point.usda", edit)
 
 
+def deep_nan_point(directory: Path) -> Path:
+    """The NaN point of ``nan_point`` in a body 200 Xforms deep: the prim path alone is longer
+    than a log line, and the line must still end with what is wrong."""
+    def edit(stage):
+        path = EXAMPLE_ROOT
+        for level in range(200):
+            path += f"/Level{level}"
+            UsdGeom.Xform.Define(stage, path)
+        layer = stage.GetRootLayer()
+        Sdf.CopySpec(layer, EXAMPLE_GEO, layer, path + "/Geo")
+        stage.RemovePrim(EXAMPLE_GEO)
+
+        def fn(p):
+            p[123] = (np.nan, 0, 0)
+            return p
+
+        _set_points(stage, path + "/Geo/Body", fn)
+
+    return edit_example(directory, "deep_nan_point.usda", edit)
+
+
+def all_faces_holes(directory: Path) -> Path:
+    """Every face of both meshes listed in holeIndices: nothing is left to render."""
+    def edit(stage):
+        for path in (EXAMPLE_BODY, EXAMPLE_HEAD):
+            mesh = UsdGeom.Mesh(stage.GetPrimAtPath(path))
+            mesh.CreateHoleIndicesAttr(list(range(len(mesh.GetFaceVertexCountsAttr().Get()))))
+
+    return edit_example(directory, "all_faces_holes.usda", edit)
+
+
+def hole_index_out_of_range(directory: Path) -> Path:
+    def edit(stage):
+        UsdGeom.Mesh(stage.GetPrimAtPath(EXAMPLE_HEAD)).CreateHoleIndicesAttr([0, 10**6])
+
+    return edit_example(directory, "hole_index_out_of_range.usda", edit)
+
+
+def up_axis_x(directory: Path) -> Path:
+    """upAxis "X": USD allows only Y or Z."""
+    return edit_example(directory, "up_axis_x.usda", lambda stage: stage.SetMetadata("upAxis", "X"))
+
+
+def meters_per_unit_zero(directory: Path) -> Path:
+    return edit_example(directory, "meters_per_unit_zero.usda", lambda stage: stage.SetMetadata("metersPerUnit", 0.0))
+
+
+def meters_per_unit_negative(directory: Path) -> Path:
+    return edit_example(directory, "meters_per_unit_negative.usda", lambda stage: stage.SetMetadata("metersPerUnit", -0.01))
+
+
 def inf_point(directory: Path) -> Path:
     def edit(stage):
         def fn(p):
@@ -594,6 +645,12 @@ BAD_INPUTS = {
     "only_guide": only_guide,
     "nan_point": nan_point,
     "inf_point": inf_point,
+    "deep_nan_point": deep_nan_point,
+    "all_faces_holes": all_faces_holes,
+    "hole_index_out_of_range": hole_index_out_of_range,
+    "up_axis_x": up_axis_x,
+    "meters_per_unit_zero": meters_per_unit_zero,
+    "meters_per_unit_negative": meters_per_unit_negative,
     "index_out_of_range": index_out_of_range,
     "negative_index": negative_index,
     "counts_not_adding_up": counts_not_adding_up,

@@ -435,3 +435,12 @@ def test_random_damage_never_crashes(ops, tmp_path_factory, capfd):
     else:
         check_refusal(code, stdout, stderr, code, [])
         assert snapshot(directory) == before
+
+
+def test_a_prim_path_longer_than_the_line_gives_way_before_the_reason(tmp_path, capfd):
+    spec = input_spec("deep_nan_point", tmp_path)
+    code, _, err = _run_inprocess(spec, capfd)
+    line = err.strip()
+    assert code == 3 and len(line) < 300
+    assert line.endswith("/Geo/Body: 1 point(s) are NaN or infinite"), line
+    assert "deep_nan_point.usda: /CapsuleHero/Level0/" in line

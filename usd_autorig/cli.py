@@ -102,10 +102,30 @@ MAX_LINE = 299
 
 
 def _error(line: str) -> None:
-    line = " ".join(line.split())
-    if len(line) > MAX_LINE:
-        line = line[: MAX_LINE - 3] + "..."
-    print(line, file=sys.stderr)
+    print(fit_line(line), file=sys.stderr)
+
+
+def fit_line(line: str, limit: int = MAX_LINE) -> str:
+    """One line of at most ``limit`` characters that still says what is wrong: the middles of the
+    longest paths (a prim 200 Xforms deep, a file in a deep folder) give way first, the end last."""
+    words = " ".join(line.split()).split(" ")
+    for _ in range(len(words)):  # one path shortened per round
+        excess = len(" ".join(words)) - limit
+        if excess <= 0:
+            break
+        k = max(range(len(words)), key=lambda i: len(words[i]) if "/" in words[i] else 0)
+        word = words[k]
+        keep = max(_PATH_KEEP, len(word) - excess - 3)
+        if "/" not in word or keep >= len(word) - 3:
+            break
+        head = keep // 3
+        words[k] = word[:head] + "..." + word[len(word) - (keep - head):]
+    line = " ".join(words)
+    return line if len(line) <= limit else line[: limit - 3] + "..."
+
+
+# A shortened path keeps this many of its characters (its root and its last few names).
+_PATH_KEEP = 40
 
 
 def args_input(argv) -> str:

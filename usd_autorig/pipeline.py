@@ -77,6 +77,12 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     shaping = character.faces[character.shaping_faces]
     up = frame.parse_axis(options.up, "up")
     fwd = frame.parse_axis(options.forward, "forward")
+    if up is None and character.up_axis.upper() not in ("Y", "Z"):
+        raise InputError(f"{where}: the stage's upAxis is {character.up_axis!r}, and USD allows only Y or Z: "
+                         "pass --up to say which way is up")
+    mpu = character.meters_per_unit
+    if not (np.isfinite(mpu) and mpu > 0):
+        raise InputError(f"{where}: the stage's metersPerUnit is {mpu:g}, not a positive number of metres")
     fr = frame.detect_frame(character.vertices, shaping, character.up_axis, up=up, forward=fwd, where=where)
     metres = fr.height * character.meters_per_unit
     if not MIN_HEIGHT_M <= metres <= MAX_HEIGHT_M:
