@@ -437,6 +437,22 @@ def hole_index_out_of_range(directory: Path) -> Path:
     return edit_example(directory, "hole_index_out_of_range.usda", edit)
 
 
+def point_instancer_only(directory: Path) -> Path:
+    """A crowd: the character only as a PointInstancer's prototype, scattered twice."""
+    def edit(stage):
+        instancer = UsdGeom.PointInstancer.Define(stage, "/Crowd")
+        UsdGeom.Scope.Define(stage, "/Crowd/Prototypes")
+        layer = stage.GetRootLayer()
+        Sdf.CopySpec(layer, EXAMPLE_GEO, layer, "/Crowd/Prototypes/Hero")
+        stage.RemovePrim(EXAMPLE_ROOT)
+        instancer.CreatePrototypesRel().SetTargets(["/Crowd/Prototypes/Hero"])
+        instancer.CreateProtoIndicesAttr([0, 0])
+        instancer.CreatePositionsAttr([(-2.0, 0.0, 0.0), (2.0, 0.0, 0.0)])
+        layer.defaultPrim = "Crowd"
+
+    return edit_example(directory, "point_instancer_only.usda", edit)
+
+
 def up_axis_x(directory: Path) -> Path:
     """upAxis "X": USD allows only Y or Z."""
     return edit_example(directory, "up_axis_x.usda", lambda stage: stage.SetMetadata("upAxis", "X"))
@@ -649,6 +665,7 @@ BAD_INPUTS = {
     "all_faces_holes": all_faces_holes,
     "hole_index_out_of_range": hole_index_out_of_range,
     "up_axis_x": up_axis_x,
+    "point_instancer_only": point_instancer_only,
     "meters_per_unit_zero": meters_per_unit_zero,
     "meters_per_unit_negative": meters_per_unit_negative,
     "index_out_of_range": index_out_of_range,

@@ -165,3 +165,21 @@ def test_hole_faces_shape_nothing_and_all_holes_is_refused(tmp_path):
     _, path = _example_copy(tmp_path, all_holes)
     with pytest.raises(InputError, match=f"{head}: every face is a hole"):
         read.read_character(Usd.Stage.Open(str(path)))
+
+
+def test_point_instancer_prototypes_are_no_part_of_the_character(tmp_path):
+    """Prototypes beneath a PointInstancer are drawn only where it copies them: a prop scattered
+    beside the character (here, copies of its own head) neither shapes nor joins it."""
+    from pxr import Sdf
+
+    def scatter_heads(stage):
+        instancer = UsdGeom.PointInstancer.Define(stage, "/CapsuleHero/Scatter")
+        UsdGeom.Scope.Define(stage, "/CapsuleHero/Scatter/Prototypes")
+        Sdf.CopySpec(stage.GetRootLayer(), "/CapsuleHero/Geo/Head", stage.GetRootLayer(), "/CapsuleHero/Scatter/Prototypes/Head")
+        instancer.CreatePrototypesRel().SetTargets(["/CapsuleHero/Scatter/Prototypes/Head"])
+        instancer.CreateProtoIndicesAttr([0, 0])
+        instancer.CreatePositionsAttr([(3.0, 0.0, 0.0), (-3.0, 0.0, 0.0)])
+
+    example, path = _example_copy(tmp_path, scatter_heads)
+    got = read.read_character(Usd.Stage.Open(str(path)))
+    assert [p.path for p in got.parts] == [p.path for p in read.read_character(Usd.Stage.Open(str(example))).parts]

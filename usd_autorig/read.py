@@ -122,13 +122,24 @@ def read_character(
 
     xform_cache = UsdGeom.XformCache(timecode)
     parts: list[MeshPart] = []
-    for prim in Usd.PrimRange(root_prim, Usd.TraverseInstanceProxies()):
+    prototypes = 0
+    prims = iter(Usd.PrimRange(root_prim, Usd.TraverseInstanceProxies()))
+    for prim in prims:
+        if prim.IsA(UsdGeom.PointInstancer):
+            # Its prototypes are drawn only where it scatters them, never where they stand: they
+            # are no part of a character, and UsdSkel cannot bind what an instancer copies.
+            prototypes += sum(1 for p in Usd.PrimRange(prim) if p.IsA(UsdGeom.Mesh))
+            prims.PruneChildren()
+            continue
         if not prim.IsA(UsdGeom.Mesh):
             continue
         part = _read_mesh(prim, timecode, xform_cache, source)
         if part is not None:
             parts.append(part)
 
+    if not parts and prototypes:
+        raise InputError(f"{source}: nothing to rig: the only meshes under {root_prim.GetPath()} are a "
+                         "PointInstancer's prototypes (drawn only where it copies them)")
     if not parts:
         raise InputError(f"{source}: nothing to rig: no UsdGeom.Mesh with faces under {root_prim.GetPath()}")
     if not any(p.shapes_skeleton for p in parts):
