@@ -174,3 +174,18 @@ def test_a_waist_gap_open_on_one_side_is_no_armpit():
         assert sign * bmap.armpit[side][0] > 0.1
         assert bmap.armpit[side][1] > 0.6
         assert bmap.hand[side][1] < 0.5
+
+
+def test_a_slit_from_a_touch_on_the_side_opens_to_the_nearest_gap_beside_it():
+    # A seam starting one pixel inside the body's side, with the body below it: the slit opens
+    # sideways to the outside when asked, and not at all otherwise (a hanging arm's slit opens
+    # only downward: sideways from the arm's outer side it would cut across the arm).
+    mask = np.zeros((40, 40), bool)
+    mask[:, 10:] = True
+    rows, cols = np.arange(10, 30), np.full(20, 11)
+    opened, closed = mask.copy(), mask.copy()
+    bodymap._cut(opened, (rows, cols), sideways=True)
+    bodymap._cut(closed, (rows, cols), sideways=False)
+    assert not opened[10, 10] and not opened[10, 11]  # the wall between slit and outside is cut
+    assert closed[10, 10] and not closed[10, 11]
+    assert opened[9, 11] and closed[9, 11]  # nothing below the slit's lower end is cut

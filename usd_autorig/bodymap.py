@@ -397,6 +397,11 @@ _EDGES_DIVERGE = 35.0
 _SEAM_ALONG_ARM = np.cos(np.radians(45.0))
 # At most this many seams per side are cut to see whether they free an arm.
 _SEAM_TRIALS = 6
+# An arm hanging against the body from the shoulder reaches down to the hip: its hand tip lies in
+# this lower share of the way from the crotch up to the armpit, at least (an adult's fingertips
+# hang below the crotch, a chibi's hands to a third of the way up; an ear or a lock of hair that a
+# seam in the head frees hangs from far above).
+_HANG_REACH = 0.4
 # A part lying in front of an arm's contact with the body (a belt wider than the torso) hides it over
 # a band at most this tall (fraction of height: a chibi's belt is 0.05, an adult's 0.03).
 _OCCLUDER_BAND = 0.08
@@ -440,13 +445,15 @@ def _free_arm(sil: Silhouette, walk: _Walk, evidence: np.ndarray, tiers, side: s
     for starts, bridged in rounds:  # four at most
         for seam in _seams(sil, evidence, starts, sign, crotch_y, walk.center_x, bridged):  # a few
             kept = sil.mask.copy()
-            _cut(sil.mask, seam)
+            # The slit of an arm hanging against the body opens downward only (to the floor or the
+            # notch under the hand): opened sideways from the arm's outer side it cuts across it.
+            _cut(sil.mask, seam, sideways=not hanging)
             try:
                 cut_walk = _walk(sil)
                 freed = _arm_at(sil, cut_walk.side_path[side], seam, sign)
             except NotHumanoidError:
                 freed = None
-            if freed is not None and hanging and freed[1][1] > crotch_y + _ARMPIT_ABOVE_CROTCH:
+            if freed is not None and hanging and freed[1][1] > crotch_y + _HANG_REACH * (freed[0][1] - crotch_y):
                 freed = None  # an arm against the body from the shoulder down hangs to the hip
             if freed is not None:
                 return freed, cut_walk, sil.xy(seam[0][0], seam[1][0])
@@ -633,17 +640,35 @@ def _shift_cols(a: np.ndarray, d: int, fill=-np.inf) -> np.ndarray:
     return out
 
 
-def _cut(mask: np.ndarray, seam) -> None:
-    """Clear the seam's pixels (in place), with the pixels between two a row apart, and down from
-    its lower end to the gap it starts from: a slit open to the outside."""
+def _cut(mask: np.ndarray, seam, sideways: bool = True) -> None:
+    """Clear the seam's pixels (in place), with the pixels between two a row apart, and from its
+    lower end to the gap it starts from: a slit open to the outside.
+
+    The gap is looked for straight down from the lower end (a seam up from a notch or the floor),
+    else, ``sideways``, at the nearest empty pixel beside it (a seam from a touch where the
+    outline runs up and down the body's side).
+    """
     rows, cols = seam
-    for r, c, c_next in zip(rows[:-1], cols[:-1], cols[1:]):  # rows of the seam
-        lo, hi = sorted((c, c_next))
-        mask[r, lo : hi] = False  # the slit stays 4-connected where it moves sideways
+    r, c = int(rows[0]), int(cols[0])
+    reach = 2 * _SEAM_INSET
+    r0, c0 = max(r - reach, 0), max(c - reach, 0)
+    empty_near = ~mask[r0 : r + reach + 1, c0 : c + reach + 1]  # before the slit is cut
+    for row, col, col_next in zip(rows[:-1], cols[:-1], cols[1:]):  # rows of the seam
+        lo, hi = sorted((col, col_next))
+        mask[row, lo : hi] = False  # the slit stays 4-connected where it moves sideways
     mask[rows, cols] = False
-    r, c = rows[0], cols[0]
-    below = mask[max(r - 2 * _SEAM_INSET, 0) : r, c][::-1]
-    mask[r - int(np.argmin(below)) if not below.all() else r : r, c] = False
+    below = mask[max(r - reach, 0) : r, c][::-1]
+    if not below.all():
+        mask[r - int(np.argmin(below)) : r, c] = False
+        return
+    er, ec = np.nonzero(empty_near)
+    if len(er) == 0 or not sideways:
+        return
+    k = int(np.argmin((er + r0 - r) ** 2 + (ec + c0 - c) ** 2))
+    n = max(abs(int(er[k]) + r0 - r), abs(int(ec[k]) + c0 - c)) + 1
+    line_r = np.rint(np.linspace(r, er[k] + r0, n)).astype(int)
+    line_c = np.rint(np.linspace(c, ec[k] + c0, n)).astype(int)
+    mask[line_r, line_c] = False
 
 
 def _seam_top(sil: Silhouette, seam) -> np.ndarray:

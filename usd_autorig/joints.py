@@ -132,8 +132,12 @@ def _arm_chain(scene, sil, bmap, side):
     entry = find_inside(scene, np.array(tries), out_dir)
     if entry is None:
         raise NotHumanoidError(f"no inside point found in the {side} arm")
-    within = _within(sil)
-    outward = march(scene, entry, out_dir, STEP, within=within, bridge=BRIDGE)
+    own = ndimage.binary_dilation(region, iterations=_REGION_MARGIN)
+    outward = march(scene, entry, out_dir, STEP, within=_within(sil), bridge=BRIDGE)
+    if len(outward.points) == 0:
+        # The first barycenter of an arm a few pixels wide may fall on the slit the body map cut
+        # beside it: the arm's own region reaches over the slit.
+        outward = march(scene, entry, out_dir, STEP, within=_within(sil, sil.mask | own), bridge=BRIDGE)
     if len(outward.points) == 0:
         raise NotHumanoidError(f"the {side} arm could not be followed from its entry point ({outward.stop_reason})")
     # A short march (a glove or a bracer of its own with a gap before it) is prolonged to the
@@ -142,7 +146,7 @@ def _arm_chain(scene, sil, bmap, side):
     # Back in toward the body the march stays in the arm's own part of the silhouette: where a
     # hanging arm runs into the torso's shells behind a belt, the fans reach into the torso and
     # the barycenters would walk off along the belt.
-    in_arm = _within(sil, ndimage.binary_dilation(region, iterations=_REGION_MARGIN))
+    in_arm = _within(sil, own)
     inward = march(scene, entry, -out_dir, STEP, until=lambda p: (p - anchor) @ out_dir < 0, within=in_arm, bridge=BRIDGE)
     points = np.concatenate([inward.points[::-1], outward.points])
     slices = tuple(inward.slices[::-1]) + tuple(outward.slices)
