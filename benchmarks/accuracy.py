@@ -1,6 +1,6 @@
 """Joint-placement accuracy against the artists' joints of the shared ground-truth characters.
 
-    python benchmarks/accuracy.py [--assets DIR] [--json OUT] [--variants] [--runs N]
+    python benchmarks/accuracy.py [--assets DIR] [--json OUT] [--variants [--degrees D ...]] [--runs N]
 
 Rigs every character in the folder (default ``<repo>/../shared/assets``) in-process and prints, per
 character: each core joint's error, the character's mean, its worst joint, whether the detected
@@ -11,7 +11,8 @@ if any failed.
 Error of a joint = distance(our joint for the role, the artist's joint for the role) / the
 character's height x 100, over ``template.CORE_ROLES`` the character has (joints.json ``semantic``)
 and does not exclude (``exclude``).  ``--variants`` adds the lowered-arm variants of the T-pose
-characters (``benchmarks.variants``), summarised apart.
+characters (``benchmarks.variants``), summarised apart; ``--degrees`` lowers them by other angles
+(a robustness probe beyond the issue's 45 and 70).
 
 A hidden ``--predictor {rig,gt,bbox}`` swaps the rigger for a stand-in: ``gt`` answers the artist's
 joints (error 0), ``bbox`` places every joint at fixed fractions of the mesh's bounding box in the
@@ -291,6 +292,8 @@ def main(argv=None) -> int:
     ap.add_argument("--assets", default=None, help=f"ground-truth folder (default: {common.SHARED_ASSETS})")
     ap.add_argument("--json", default=None, metavar="OUT", help="write every number to this JSON file")
     ap.add_argument("--variants", action="store_true", help="add the lowered-arm (45, 70 degree) variants of the T-pose characters")
+    ap.add_argument("--degrees", type=float, nargs="+", default=None, metavar="D",
+                    help="with --variants: lower the arms by these angles instead (a probe beyond the issue's 45 and 70)")
     ap.add_argument("--runs", type=int, default=1, help="rig each character N times; time = the median")
     ap.add_argument("--predictor", choices=sorted(PREDICTORS), default="rig", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -304,7 +307,9 @@ def main(argv=None) -> int:
     if args.variants:
         from benchmarks import variants
 
-        assets = assets + variants.variant_assets(assets)
+        assets = assets + variants.variant_assets(assets, tuple(args.degrees or variants.VARIANT_DEGREES))
+    elif args.degrees:
+        ap.error("--degrees needs --variants")
 
     rows, summaries = run(assets, args.predictor, args.runs)
     print(f"predictor {args.predictor}, {len(rows)} characters from {directory}, runs {args.runs}")

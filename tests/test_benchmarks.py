@@ -263,3 +263,9 @@ def test_issue_3_figures_on_the_characters_and_their_lowered_arm_variants(shared
     assert summary["forward_agreed"] == summary["forward_checked"] == 52
     assert summary["mean"] <= 4.0
     assert summary["max_mean"] <= 10.0, summary["max_mean_name"]
+
+
+def test_degrees_needs_variants():
+    with pytest.raises(SystemExit) as exc:
+        accuracy.main(["--degrees", "60"])
+    assert exc.value.code == 2
