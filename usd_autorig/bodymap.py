@@ -503,6 +503,11 @@ def _occluder_edges(sil: Silhouette):
     return nearer_above, nearer_below
 
 
+def _own_side(sil: Silhouette, sign: float, center_x: float) -> np.ndarray:
+    """Per column, whether it lies on the ``sign`` side of the body's middle."""
+    return sign * (sil.x0 + np.arange(sil.shape[1]) * sil.spacing - center_x) > 0
+
+
 def _across_occluders(sil: Silhouette, evidence: np.ndarray, seams: list, sign: float, center_x: float) -> list:
     """The seams that stop under a part lying in front of the contact, carried on above it.
 
@@ -517,7 +522,7 @@ def _across_occluders(sil: Silhouette, evidence: np.ndarray, seams: list, sign: 
     under, over = _occluder_edges(sil)
     h, w = sil.shape
     band = int(np.ceil(_OCCLUDER_BAND / sil.spacing))
-    side_cols = sign * (sil.x0 + np.arange(w) * sil.spacing - center_x) > 0
+    side_cols = _own_side(sil, sign, center_x)
     # Where a seam begins over the band: the upper edge with a depth seam within a few rows above.
     seam_above = np.zeros(sil.shape, dtype=bool)
     for d in range(_SEAM_INSET + 1):  # a few rows
@@ -566,7 +571,7 @@ def _arm_seams(sil: Silhouette, evidence: np.ndarray, starts, sign: float, cente
     inward = _SEAM_STEPS > 0
     inset = ndimage.distance_transform_cdt(sil.mask, metric="chessboard") >= _SEAM_INSET
     # An arm's seam stays on its own side of the body.
-    inset &= (sign * (sil.x0 + np.arange(w) * sil.spacing - center_x) > 0)[None, :]
+    inset &= _own_side(sil, sign, center_x)[None, :]
     # State: the last step, and whether the seam has turned toward the middle yet (after that it
     # never turns out again: going up, a seam that turns out runs round a shoulder or a head).
     value = np.full((2, k, w), -np.inf)

@@ -123,13 +123,9 @@ def read_character(
     xform_cache = UsdGeom.XformCache(timecode)
     parts: list[MeshPart] = []
     prototypes = 0
-    prims = iter(Usd.PrimRange(root_prim, Usd.TraverseInstanceProxies()))
-    for prim in prims:
+    for prim in _scene_prims(root_prim):
         if prim.IsA(UsdGeom.PointInstancer):
-            # Its prototypes are drawn only where it scatters them, never where they stand: they
-            # are no part of a character, and UsdSkel cannot bind what an instancer copies.
             prototypes += sum(1 for p in Usd.PrimRange(prim) if p.IsA(UsdGeom.Mesh))
-            prims.PruneChildren()
             continue
         if not prim.IsA(UsdGeom.Mesh):
             continue
@@ -167,6 +163,18 @@ def read_character(
     )
 
 
+def _scene_prims(root_prim: Usd.Prim):
+    """Every prim under ``root_prim`` (instance proxies included) but what lies below a
+    PointInstancer: its prototypes are drawn only where it scatters them, never where they stand,
+    so they are no part of a character (and UsdSkel cannot bind what an instancer copies).  The
+    PointInstancer itself is yielded."""
+    prims = iter(Usd.PrimRange(root_prim, Usd.TraverseInstanceProxies()))
+    for prim in prims:
+        yield prim
+        if prim.IsA(UsdGeom.PointInstancer):
+            prims.PruneChildren()
+
+
 def rest_time(stage: Usd.Stage, root_prim: Usd.Prim) -> float | None:
     """The time to read a character at when none is asked for: None (the default time) unless some
     mesh's points, faces or transform have time samples but no default value -- a cache exported
@@ -175,7 +183,7 @@ def rest_time(stage: Usd.Stage, root_prim: Usd.Prim) -> float | None:
     Read at the default time, such a mesh has no points at all.
     """
     earliest = []
-    prims = list(Usd.PrimRange(root_prim, Usd.TraverseInstanceProxies()))
+    prims = list(_scene_prims(root_prim))
     ancestor = root_prim.GetParent()
     while ancestor and not ancestor.IsPseudoRoot():
         prims.append(ancestor)
