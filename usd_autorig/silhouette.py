@@ -98,6 +98,12 @@ def frontal_silhouette(scene: RayScene, bounds_min: np.ndarray, bounds_max: np.n
     # every round limb is thin too, one or two pixels wide, and stays.
     thin = mask & ~solid
     sheets = ndimage.binary_opening(thin, structure=np.ones((5, 5)))
+    # A thin patch walled in by solid body all round is no cape: it is where rays went in through
+    # a hole in an open surface (a scan's missing faces) and met only the far wall from inside.
+    labels, count = ndimage.label(sheets)
+    if count:
+        reached = np.unique(labels[ndimage.binary_dilation(~mask, iterations=2) & sheets])
+        sheets &= np.isin(labels, reached[reached > 0])
     mask &= ~sheets
     # The body is the largest blob together with every blob within a few pixels of it: parts built
     # separately (a skeleton's bones, a robot's plates) leave small gaps in the silhouette; a prop

@@ -1,0 +1,68 @@
+"""The frontal silhouette on open surfaces: holes in a scan are no capes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pxr import Usd, UsdGeom, Vt
+
+from usd_autorig.pipeline import RigOptions, rig
+from usd_autorig.read import open_stage
+
+
+def _copy(path) -> Usd.Stage:
+    source = Usd.Stage.Open(str(path))  # held: its layer must outlive the transfer
+    stage = Usd.Stage.CreateInMemory()
+    stage.GetRootLayer().TransferContent(source.GetRootLayer())
+    return stage
+
+
+def _joints_moved(path, punch) -> float:
+    """Largest joint displacement (% of height) once ``punch(stage)`` has removed faces."""
+    whole = rig(open_stage(str(path)), RigOptions(weights=False))
+    stage = _copy(path)
+    punch(stage)
+    holed = rig(stage, RigOptions(weights=False))
+    return float(np.linalg.norm(holed.skeleton.positions - whole.skeleton.positions, axis=1).max()
+                 / whole.frame.height * 100)
+
+
+def _remove_faces(mesh: UsdGeom.Mesh, drop: np.ndarray) -> None:
+    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get())
+    indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get())
+    keep_vertex = np.repeat(~drop, counts)
+    mesh.GetFaceVertexCountsAttr().Set(Vt.IntArray(counts[~drop].tolist()))
+    mesh.GetFaceVertexIndicesAttr().Set(Vt.IntArray(indices[keep_vertex].tolist()))
+
+
+def test_a_hole_in_the_belly_is_no_cape(example_usda):
+    """Rays in through a hole meet only the far wall, from inside: thin like a cape, but walled in
+    by the body all round.  Before, the patch was dropped as a sheet and the crotch climbed into it
+    (the hips 29 % of height off)."""
+
+    def punch(stage):
+        mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/CapsuleHero/Geo/Body"))
+        points = np.asarray(mesh.GetPointsAttr().Get())
+        centroids = points[np.asarray(mesh.GetFaceVertexIndicesAttr().Get()).reshape(-1, 3)].mean(axis=1)
+        # An 8 cm hole in the front of the belly, 8 cm above the crotch of a 1.75 m character.
+        drop = (np.abs(centroids[:, 0]) < 0.04) & (np.abs(centroids[:, 1] - 0.9) < 0.04) & (centroids[:, 2] > 0)
+        assert drop.sum() > 20
+        _remove_faces(mesh, drop)
+
+    assert _joints_moved(example_usda, punch) < 0.1
+
+
+@pytest.mark.parametrize("name", ["CesiumMan", "Quaternius_Knight", "KayKit_Mannequin"])
+def test_a_scan_with_scattered_missing_faces_rigs_as_the_whole(shared_assets, name):
+    """One face in two hundred removed at random from every mesh: the joints stay within 3 % of
+    height (a low-poly character's faces are large: its holes are too).  Before, the first was
+    refused and the others moved by 37 and 62 % of height."""
+    rng = np.random.default_rng(0)
+
+    def punch(stage):
+        for prim in stage.Traverse():
+            if prim.IsA(UsdGeom.Mesh):
+                mesh = UsdGeom.Mesh(prim)
+                _remove_faces(mesh, rng.random(len(mesh.GetFaceVertexCountsAttr().Get())) < 0.005)
+
+    assert _joints_moved(shared_assets / f"{name}.usda", punch) < 3.0
