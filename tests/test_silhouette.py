@@ -66,3 +66,18 @@ def test_a_scan_with_scattered_missing_faces_rigs_as_the_whole(shared_assets, na
                 _remove_faces(mesh, rng.random(len(mesh.GetFaceVertexCountsAttr().Get())) < 0.005)
 
     assert _joints_moved(shared_assets / f"{name}.usda", punch) < 3.0
+
+
+def test_a_gap_over_a_contact_is_opened_and_a_hole_through_the_body_is_filled():
+    from usd_autorig.silhouette import open_enclosed_gaps
+
+    mask = np.zeros((100, 60), bool)
+    mask[0:100, 20:40] = True  # a body 100 rows tall
+    mask[0:60, 10:50] = True  # legs together below 0.6
+    mask[5:50, 28:32] = False  # the gap between the legs, walled in by feet 5 rows thick
+    mask[80:86, 26:34] = False  # a hole right through the chest: 80 rows of body under it
+    out = open_enclosed_gaps(mask, min_pixels=20)
+    assert not out[0:5, 29:31].all()  # the feet's contact is cut: the gap opens to the floor
+    assert not out[20, 29]
+    assert out[80:86, 26:34].all()  # the chest's hole is filled, the torso not cut under it
+    assert out[60:80, 20:40].all()

@@ -30,6 +30,9 @@ SHEET_THICKNESS = 0.006
 # silhouette it is an edge between two parts (``depth_seams``).  At 256 rows it is 1.2 % of height,
 # ~2 cm on an adult: more than a layer of cloth.
 SEAM_STEP = 3.0
+# An enclosed gap is opened through a contact at most this thick (fraction of height): feet that touch
+# measure 0.02 to 0.05, a robot's hand resting along its thigh 0.15.
+_MAX_CONTACT = 0.2
 # Blobs of the silhouette closer than this many pixels (~2 % of height) belong to one body.
 _JOIN_PIXELS = 6
 
@@ -192,11 +195,16 @@ def open_enclosed_gaps(mask: np.ndarray, min_pixels: int = 30) -> np.ndarray:
     """Turn an enclosed gap (legs touching at the feet, a hand resting on the hip) into an open one.
 
     The outline walk only sees gaps that reach the outside.  A hole in the silhouette is cut open
-    downward from its lowest pixel, through the contact, to the first empty pixel below.
+    downward from its lowest pixel, through the contact, to the first empty pixel below.  A hole
+    with more than a contact's thickness (``_MAX_CONTACT``) of body under it is no gap between two
+    parts but a hole right through one (a scan that lost its surface all round the neck): cut, it
+    would split the torso down to the crotch; it is filled.
     """
     holes = ndimage.binary_fill_holes(mask) & ~mask
     labels, count = ndimage.label(holes)
     mask = mask.copy()
+    rows = np.flatnonzero(mask.any(axis=1))
+    thickest = _MAX_CONTACT * (rows[-1] - rows[0] + 1) if len(rows) else 0
     for label in range(1, count + 1):  # the few holes of one silhouette
         rr, cc = np.nonzero(labels == label)
         if len(rr) < min_pixels:
@@ -205,6 +213,9 @@ def open_enclosed_gaps(mask: np.ndarray, min_pixels: int = 30) -> np.ndarray:
         c = int(np.rint(np.median(cc[rr == r])))
         below = mask[:r, c][::-1]
         depth = int(np.argmin(below)) if not below.all() else len(below)
+        if depth > thickest:
+            mask[rr, cc] = True
+            continue
         mask[r - depth : r, max(c - 1, 0) : c + 1] = False
     return mask
 
