@@ -269,3 +269,42 @@ def test_degrees_needs_variants():
     with pytest.raises(SystemExit) as exc:
         accuracy.main(["--degrees", "60"])
     assert exc.value.code == 2
+
+
+def test_holes_benchmark_punches_what_it_says(example_usda):
+    from pxr import Usd, UsdGeom
+
+    from benchmarks import holes
+
+    def stage_and_faces():
+        source = Usd.Stage.Open(str(example_usda))
+        stage = Usd.Stage.CreateInMemory()
+        stage.GetRootLayer().TransferContent(source.GetRootLayer())
+        return stage, sum(len(m.GetFaceVertexCountsAttr().Get()) for m in holes._meshes(stage))
+
+    stage, before = stage_and_faces()
+    holes.punch_scattered(stage, np.random.default_rng(0), 0.1, 1.75)
+    after = sum(len(m.GetFaceVertexCountsAttr().Get()) for m in holes._meshes(stage))
+    assert 0.85 * before < after < 0.95 * before
+    stage, before = stage_and_faces()
+    cache = UsdGeom.XformCache()
+    whole = {tuple(np.round(c, 6)) for m in holes._meshes(stage) for c in holes._face_centroids(m, cache)}
+    holes.punch_round(stage, np.random.default_rng(0), 1, 0.05, 1.75)
+    left = {tuple(np.round(c, 6)) for m in holes._meshes(stage) for c in holes._face_centroids(m, cache)}
+    gone = np.array(sorted(whole - left))
+    assert len(gone) > 10 and left < whole
+    # One hole: every removed face within a ball of radius 0.05 x 1.75.
+    spread = np.linalg.norm(gone[:, None] - gone[None], axis=2).max()
+    assert spread <= 2 * 0.05 * 1.75
+
+
+@pytest.mark.shared
+def test_holes_benchmark_runs_and_reports(shared_dir, tmp_path, capsys):
+    from benchmarks import holes
+
+    out = tmp_path / "holes.json"
+    assert holes.main(["--seeds", "0", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert set(data) == {"scattered 0.005, seed 0", "round 5 x 0.03, seed 0"}
+    assert all(len(rows) == 20 for rows in data.values())
+    assert "rigged 20/20" in capsys.readouterr().out  # the scattered pinholes rig every character
