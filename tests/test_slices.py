@@ -49,3 +49,24 @@ def test_march_bridges_a_gap_between_parts_only_inside_the_silhouette():
     assert stopped.points[-1][0] < 0.31
     bridged = slices.march(scene, start, d, step=0.01, within=lambda p: p[0] < 0.6, bridge=0.06)
     assert bridged.points[-1][0] > 0.55
+
+
+def test_march_goes_on_past_a_hole_in_the_surface_but_not_past_the_end():
+    # A tube 1.0 long whose surface misses a window a third of the way round over 0.1 of its
+    # length (an open scan): fans there lose a third of their rays, more than a gap between parts
+    # allows, but the limb goes on.
+    tube = trimesh.creation.cylinder(radius=0.05, segment=[[0, 0, 0], [1.0, 0, 0]], sections=24)
+    tube = tube.subdivide_to_size(0.02)
+    centroids = tube.triangles_center
+    window = (centroids[:, 0] > 0.4) & (centroids[:, 0] < 0.5) & (centroids[:, 1] > 0.02)
+    assert window.sum() > 50
+    tube.update_faces(~window)
+    scene = RayScene(tube.vertices, tube.faces)
+
+    def inside(point):  # the silhouette: the tube's own extent
+        return -0.01 <= point[0] <= 1.01
+
+    chain = slices.march(scene, np.array([0.1, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), step=0.01,
+                         within=inside, bridge=0.03)
+    assert 0.95 < chain.points[:, 0].max() <= 1.0 + 1e-9  # past the hole, to the end and no further
+    assert np.abs(chain.points[chain.points[:, 0] > 0.55, 1:]).max() < 0.01

@@ -24,6 +24,10 @@ from .raycast import RayScene
 FAN_RAYS = 48
 # A fan is "inside" while this share of its rays hit the surface.
 _MIN_HIT_SHARE = 0.85
+# A limb whose surface has a hole (an open scan) is followed on past it, up to this far (fraction of
+# height), while the fans still meet this share of the surface around them.
+_HOLE_BRIDGE = 0.15
+_HOLED_SHARE = 0.5
 # A slice whose median radius grows beyond this multiple of the limb's running radius has left the
 # limb (into the torso, or past the tip into something else).
 _RADIUS_JUMP = 2.5
@@ -139,12 +143,16 @@ def march(
     for _ in range(max_steps):  # march steps, each one batched fan
         sl, why = _inside_slice(scene, center, d, slices, n_rays)
         if sl is None and points and bridge > 0 and within is not None:
-            for k in range(1, int(bridge / step) + 1):  # look-ahead steps over a gap
+            for k in range(1, int(_HOLE_BRIDGE / step) + 1):  # look-ahead steps over a gap
                 probe = center + k * step * d
                 if not within(probe):
                     break
                 sl, _ = _inside_slice(scene, probe, d, slices, n_rays)
                 if sl is not None:
+                    break
+                # Past a gap between two parts, only a hole in the limb's surface: fans that still
+                # meet most of it all round.
+                if k * step > bridge and _fan_share(scene, probe, d, slices, n_rays) < _HOLED_SHARE:
                     break
         if sl is None:
             reason = why
@@ -166,6 +174,11 @@ def march(
                 d /= np.linalg.norm(d)
         center = bary + step * d
     return Chain(points=np.array(points).reshape(-1, 3), slices=tuple(slices), stop_reason=reason)
+
+
+def _fan_share(scene, center, d, slices, n_rays) -> float:
+    radius_cap = None if not slices else 4.0 * _running_radius(slices)
+    return cast_slice(scene, center, d, n_rays, max_distance=radius_cap).hit_share
 
 
 def _inside_slice(scene, center, d, slices, n_rays):
