@@ -34,11 +34,19 @@ from usd_autorig.errors import AutoRigError  # noqa: E402
 from benchmarks import common  # noqa: E402
 
 
+def in_memory_copy(path) -> Usd.Stage:
+    """An in-memory stage holding a copy of the layer at ``path`` (the file is only read)."""
+    source = Usd.Stage.Open(str(path))  # held: its layer must outlive the transfer
+    stage = Usd.Stage.CreateInMemory()
+    stage.GetRootLayer().TransferContent(source.GetRootLayer())
+    return stage
+
+
 def _meshes(stage: Usd.Stage):
     return [UsdGeom.Mesh(p) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)]
 
 
-def _drop_faces(mesh: UsdGeom.Mesh, drop: np.ndarray) -> None:
+def drop_faces(mesh: UsdGeom.Mesh, drop: np.ndarray) -> None:
     counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get())
     indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get())
     mesh.GetFaceVertexCountsAttr().Set(Vt.IntArray(counts[~drop].tolist()))
@@ -59,7 +67,7 @@ def _face_centroids(mesh: UsdGeom.Mesh, cache: UsdGeom.XformCache) -> np.ndarray
 
 def punch_scattered(stage: Usd.Stage, rng: np.random.Generator, fraction: float, height: float) -> None:
     for mesh in _meshes(stage):
-        _drop_faces(mesh, rng.random(len(mesh.GetFaceVertexCountsAttr().Get())) < fraction)
+        drop_faces(mesh, rng.random(len(mesh.GetFaceVertexCountsAttr().Get())) < fraction)
 
 
 def punch_round(stage: Usd.Stage, rng: np.random.Generator, count: int, radius: float, height: float) -> None:
@@ -70,7 +78,7 @@ def punch_round(stage: Usd.Stage, rng: np.random.Generator, count: int, radius: 
     centres = every[rng.choice(len(every), size=min(count, len(every)), replace=False)]
     for mesh, c in zip(meshes, centroids):
         nearest = np.min(np.linalg.norm(c[:, None, :] - centres[None], axis=2), axis=1)
-        _drop_faces(mesh, nearest <= radius * height)
+        drop_faces(mesh, nearest <= radius * height)
 
 
 def moved(asset: common.Asset, punch, rng) -> tuple[float | None, str]:
@@ -79,9 +87,7 @@ def moved(asset: common.Asset, punch, rng) -> tuple[float | None, str]:
     from usd_autorig.read import open_stage
 
     whole = rig(open_stage(str(asset.usda)), RigOptions(weights=False))
-    source = Usd.Stage.Open(str(asset.usda))  # held: its layer must outlive the transfer
-    stage = Usd.Stage.CreateInMemory()
-    stage.GetRootLayer().TransferContent(source.GetRootLayer())
+    stage = in_memory_copy(asset.usda)
     punch(stage, rng, whole.frame.height)
     try:
         holed = rig(stage, RigOptions(weights=False))

@@ -272,14 +272,12 @@ def test_degrees_needs_variants():
 
 
 def test_holes_benchmark_punches_what_it_says(example_usda):
-    from pxr import Usd, UsdGeom
+    from pxr import UsdGeom
 
     from benchmarks import holes
 
     def stage_and_faces():
-        source = Usd.Stage.Open(str(example_usda))
-        stage = Usd.Stage.CreateInMemory()
-        stage.GetRootLayer().TransferContent(source.GetRootLayer())
+        stage = holes.in_memory_copy(example_usda)
         return stage, sum(len(m.GetFaceVertexCountsAttr().Get()) for m in holes._meshes(stage))
 
     stage, before = stage_and_faces()

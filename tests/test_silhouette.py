@@ -4,35 +4,21 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pxr import Usd, UsdGeom, Vt
+from pxr import UsdGeom
 
+from benchmarks import holes
 from usd_autorig.pipeline import RigOptions, rig
 from usd_autorig.read import open_stage
-
-
-def _copy(path) -> Usd.Stage:
-    source = Usd.Stage.Open(str(path))  # held: its layer must outlive the transfer
-    stage = Usd.Stage.CreateInMemory()
-    stage.GetRootLayer().TransferContent(source.GetRootLayer())
-    return stage
 
 
 def _joints_moved(path, punch) -> float:
     """Largest joint displacement (% of height) once ``punch(stage)`` has removed faces."""
     whole = rig(open_stage(str(path)), RigOptions(weights=False))
-    stage = _copy(path)
+    stage = holes.in_memory_copy(path)
     punch(stage)
     holed = rig(stage, RigOptions(weights=False))
     return float(np.linalg.norm(holed.skeleton.positions - whole.skeleton.positions, axis=1).max()
                  / whole.frame.height * 100)
-
-
-def _remove_faces(mesh: UsdGeom.Mesh, drop: np.ndarray) -> None:
-    counts = np.asarray(mesh.GetFaceVertexCountsAttr().Get())
-    indices = np.asarray(mesh.GetFaceVertexIndicesAttr().Get())
-    keep_vertex = np.repeat(~drop, counts)
-    mesh.GetFaceVertexCountsAttr().Set(Vt.IntArray(counts[~drop].tolist()))
-    mesh.GetFaceVertexIndicesAttr().Set(Vt.IntArray(indices[keep_vertex].tolist()))
 
 
 def test_a_hole_in_the_belly_is_no_cape(example_usda):
@@ -47,7 +33,7 @@ def test_a_hole_in_the_belly_is_no_cape(example_usda):
         # An 8 cm hole in the front of the belly, 8 cm above the crotch of a 1.75 m character.
         drop = (np.abs(centroids[:, 0]) < 0.04) & (np.abs(centroids[:, 1] - 0.9) < 0.04) & (centroids[:, 2] > 0)
         assert drop.sum() > 20
-        _remove_faces(mesh, drop)
+        holes.drop_faces(mesh, drop)
 
     assert _joints_moved(example_usda, punch) < 0.1
 
@@ -60,10 +46,7 @@ def test_a_scan_with_scattered_missing_faces_rigs_as_the_whole(shared_assets, na
     rng = np.random.default_rng(0)
 
     def punch(stage):
-        for prim in stage.Traverse():
-            if prim.IsA(UsdGeom.Mesh):
-                mesh = UsdGeom.Mesh(prim)
-                _remove_faces(mesh, rng.random(len(mesh.GetFaceVertexCountsAttr().Get())) < 0.005)
+        holes.punch_scattered(stage, rng, 0.005, 1.0)
 
     assert _joints_moved(shared_assets / f"{name}.usda", punch) < 3.0
 
