@@ -189,3 +189,19 @@ def test_a_slit_from_a_touch_on_the_side_opens_to_the_nearest_gap_beside_it():
     assert not opened[10, 10] and not opened[10, 11]  # the wall between slit and outside is cut
     assert closed[10, 10] and not closed[10, 11]
     assert opened[9, 11] and closed[9, 11]  # nothing below the slit's lower end is cut
+
+
+def test_the_far_end_of_a_gap_between_ribs_is_no_armpit():
+    # A skeleton's ribcage: under a T-pose arm the topmost gap between two ribs runs in almost to
+    # the spine.  The side path turns out along its top edge too, and the arm lies beyond it; but
+    # the rib under the gap reaches far out: the armpit is on the body's side, not in the gap.
+    sil = figure(0.12, arms="T")
+    for sign in (1, -1):
+        x0, x1 = sorted((sign * 0.03, sign * 0.16))
+        r0, r1 = int(sil.row(0.47)), int(sil.row(0.49))
+        c0, c1 = int(sil.col(x0)), int(sil.col(x1))
+        sil.mask[r0:r1, c0 : c1 + 1] = False
+    bmap = bodymap.body_map(sil)
+    for side, sign in (("left", 1), ("right", -1)):
+        assert sign * bmap.armpit[side][0] > 0.12, bmap.armpit[side]
+        assert bmap.armpit[side][1] == pytest.approx(0.50, abs=0.03)

@@ -55,6 +55,11 @@ from .silhouette import SEAM_STEP, Silhouette, depth_seams, nearest_run, row_run
 _HEADING_WINDOW = 0.03
 # Length of outline (fraction of height) over which an arm's underside keeps going out.
 _ARM_STRETCH = 0.08
+# An armpit candidate with the side path in this band below it (fraction of height) reaching this
+# much further out is at the far end of a notch, not on the body's side (measured: real armpits
+# 0.03 at most, a skeleton's gaps between ribs 0.08 to 0.11).
+_NOTCH_BAND = 0.05
+_NOTCH_DEPTH = 0.05
 # A side path "climbs" while its heading is steeper than this (sine of ~20 degrees); the armpit is
 # where it stops climbing.
 _CLIMB = 0.35
@@ -293,6 +298,12 @@ def _outline_arm(sil: Silhouette, side: np.ndarray, sign: float, crotch_y: float
     turns = [point for _, point in _armpits(side, sign, -np.inf)]
     for i_armpit, point in _armpits(side, sign, crotch_y):
         if sign * (point[0] - center_x) <= 0:
+            continue
+        # On the body's side: the side path just below it reaches out little further.  At the far
+        # end of a notch (the gap between two ribs of a skeleton) the rib below reaches far out.
+        below = side[:i_armpit]
+        below = below[(below[:, 1] >= point[1] - _NOTCH_BAND) & (below[:, 1] < point[1])]
+        if len(below) and (sign * below[:, 0]).max() - sign * point[0] > _NOTCH_DEPTH:
             continue
         tip = _hand(sil, side, i_armpit, sign)
         if np.linalg.norm(tip - point) >= _MIN_ARM_REACH:
