@@ -205,3 +205,17 @@ def test_the_far_end_of_a_gap_between_ribs_is_no_armpit():
     for side, sign in (("left", 1), ("right", -1)):
         assert sign * bmap.armpit[side][0] > 0.12, bmap.armpit[side]
         assert bmap.armpit[side][1] == pytest.approx(0.50, abs=0.03)
+
+
+def test_an_armpit_over_a_rib_reaching_out_further_is_still_an_armpit():
+    # Where every turn out leads from a notch (a skeleton's arm lowered over a ribcage wider
+    # than its shoulders), the first is the armpit: no arm is lost for it.
+    boxes = [(0.15, 0.25, 0.44, 0.48, 0.08), (-0.25, -0.15, 0.44, 0.48, 0.08)]  # ribs
+    sil = make_silhouette(boxes + [(-0.12, -0.02, 0.0, 0.30, 0.05), (0.02, 0.12, 0.0, 0.30, 0.05),
+                                   (-0.15, 0.15, 0.30, 0.60, 0.08), (-0.04, 0.04, 0.60, 0.63, 0.08),
+                                   (-0.11, 0.11, 0.63, 1.0, 0.10), (0.15, 0.50, 0.50, 0.58, 0.12),
+                                   (-0.50, -0.15, 0.50, 0.58, 0.12)])
+    bmap = bodymap.body_map(sil)
+    for side, sign in (("left", 1), ("right", -1)):
+        assert bmap.armpit[side][1] == pytest.approx(0.50, abs=0.03)
+        assert sign * bmap.hand[side][0] == pytest.approx(0.50, abs=0.02)

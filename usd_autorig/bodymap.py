@@ -293,22 +293,26 @@ def _outline_arm(sil: Silhouette, side: np.ndarray, sign: float, crotch_y: float
     The armpit is the first turn out of the side path that leads along a whole arm: a rib, a belt
     buckle or a hip plate turns out too, but comes back within a few centimetres.  And it lies on
     its own side of the body's middle: a gap between a chest and a pelvis built apart, open on one
-    side, leads the side path across the waist and out again along the gap's top.
+    side, leads the side path across the waist and out again along the gap's top.  Of those, the
+    first on the body's side is taken: at the far end of a notch (the gap between two ribs of a
+    skeleton) the side path just below reaches far further out (``_NOTCH_DEPTH``); only where
+    every one is in a notch (a skeleton's arm lowered over its ribcage) is the first taken.
     """
     turns = [point for _, point in _armpits(side, sign, -np.inf)]
+    in_notch = None
     for i_armpit, point in _armpits(side, sign, crotch_y):
         if sign * (point[0] - center_x) <= 0:
             continue
-        # On the body's side: the side path just below it reaches out little further.  At the far
-        # end of a notch (the gap between two ribs of a skeleton) the rib below reaches far out.
+        tip = _hand(sil, side, i_armpit, sign)
+        if np.linalg.norm(tip - point) < _MIN_ARM_REACH:
+            continue
         below = side[:i_armpit]
         below = below[(below[:, 1] >= point[1] - _NOTCH_BAND) & (below[:, 1] < point[1])]
         if len(below) and (sign * below[:, 0]).max() - sign * point[0] > _NOTCH_DEPTH:
+            in_notch = in_notch or (point, tip)
             continue
-        tip = _hand(sil, side, i_armpit, sign)
-        if np.linalg.norm(tip - point) >= _MIN_ARM_REACH:
-            return (point, tip), turns
-    return None, turns
+        return (point, tip), turns
+    return in_notch, turns
 
 
 def _hand(sil: Silhouette, side: np.ndarray, i_armpit: int, sign: float) -> np.ndarray:
