@@ -70,3 +70,20 @@ def test_centimetres_and_z_up_give_the_same_joints(shared_assets, name):
     mapped = moved @ inverse[:3, :3] + inverse[3, :3]
     err = np.linalg.norm(mapped - base, axis=1).max() / height * 100
     assert err <= 0.5, f"{name}: as {other}-up centimetres, joints moved {err:.2f}% of height"
+
+
+def test_a_lowered_arm_variant_moved_and_scaled_gives_the_same_joints(shared_assets):
+    """Moved by a few heights and scaled, the floating-point sums come out a hair different: a
+    joint read where a slice first crosses a threshold (the ankle, the hidden crotch) must not jump
+    a whole march step for it (KayKit_Knight with its arms at 70 degrees: the ankle moved 0.8 %)."""
+    from benchmarks import common, variants
+
+    asset = next(a for a in common.find_assets(shared_assets) if a.name == "KayKit_Knight")
+    path = str(variants.cached_variant(asset, 70.0).usda)
+    base, height = _joints(open_stage(path))
+    matrix = Gf.Matrix4d().SetScale(3.0) * Gf.Matrix4d().SetTranslate(Gf.Vec3d(1, 2, 3) * height)
+    moved, _ = _joints(_transformed(path, matrix))
+    inverse = np.array(matrix.GetInverse())
+    mapped = moved @ inverse[:3, :3] + inverse[3, :3]
+    err = np.linalg.norm(mapped - base, axis=1).max() / height * 100
+    assert err <= 0.5, f"joints moved {err:.2f}% of height"

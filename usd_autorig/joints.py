@@ -322,6 +322,11 @@ def _hidden_crotch(scene, entry, crotch_y) -> float:
         if sl.hit_share < 0.85:
             return crotch_y
         if len(widths) >= 3 and sl.extent[0] > _LEGS_MEET * float(np.median(widths[-6:])):
+            # Where the width crosses the threshold between the last slice of one leg and the
+            # first across both: a hair's breadth of width must not move the hips a whole step.
+            meet = _LEGS_MEET * float(np.median(widths[-6:]))
+            t = float(np.clip((meet - widths[-1]) / max(sl.extent[0] - widths[-1], 1e-12), 0.0, 1.0))
+            top = top + t * (center[1] - top)
             break
         widths.append(float(sl.extent[0]))
         top = center[1]
@@ -390,12 +395,22 @@ def _leg_joints(leg: Chain, crotch_y: float):
         # A long skirt or a robe hides the shin: the upper half of the leg it leaves in view.
         shin = y > sole + 0.5 * (y.max() - sole)
     ref = np.median(depth[shin]) if shin.any() else np.median(depth)
-    foot = depth > _FOOT_WIDENING * ref
+    widened = _FOOT_WIDENING * ref
+    foot = depth > widened
     # The foot is the block of widened slices at the bottom of the chain.
     k = len(pts) - 1
     while k > 0 and foot[k - 1] and y[k - 1] < sole + 0.4 * span:
         k -= 1
-    ankle_y = float(y[k]) if foot[-1] else sole + (template.ANKLE_HEIGHT / 0.53) * span
+    if foot[-1]:
+        # Where the depth crosses the threshold between the last shin slice and the first foot
+        # slice, not at the foot slice itself: a slice further or nearer by a hair's breadth of
+        # depth must not move the ankle by a whole march step.
+        ankle_y = float(y[k])
+        if k > 0 and depth[k] > depth[k - 1]:
+            t = float(np.clip((widened - depth[k - 1]) / (depth[k] - depth[k - 1]), 0.0, 1.0))
+            ankle_y = float(y[k - 1] + t * (y[k] - y[k - 1]))
+    else:
+        ankle_y = sole + (template.ANKLE_HEIGHT / 0.53) * span
     ankle_y = float(np.clip(ankle_y, sole + 0.03 * span, sole + 0.3 * span))
     ankle = _chain_at_height(pts, ankle_y)
     knee = _chain_at_height(pts, crotch_y - template.LegRatios().knee * (crotch_y - ankle_y))
