@@ -324,8 +324,7 @@ def _hidden_crotch(scene, entry, crotch_y) -> float:
         if len(widths) >= 3 and sl.extent[0] > _LEGS_MEET * float(np.median(widths[-6:])):
             # Where the width crosses the threshold between the last slice of one leg and the
             # first across both: a hair's breadth of width must not move the hips a whole step.
-            meet = _LEGS_MEET * float(np.median(widths[-6:]))
-            t = float(np.clip((meet - widths[-1]) / max(sl.extent[0] - widths[-1], 1e-12), 0.0, 1.0))
+            t = _crossing(widths[-1], float(sl.extent[0]), _LEGS_MEET * float(np.median(widths[-6:])))
             top = top + t * (center[1] - top)
             break
         widths.append(float(sl.extent[0]))
@@ -406,9 +405,8 @@ def _leg_joints(leg: Chain, crotch_y: float):
         # slice, not at the foot slice itself: a slice further or nearer by a hair's breadth of
         # depth must not move the ankle by a whole march step.
         ankle_y = float(y[k])
-        if k > 0 and depth[k] > depth[k - 1]:
-            t = float(np.clip((widened - depth[k - 1]) / (depth[k] - depth[k - 1]), 0.0, 1.0))
-            ankle_y = float(y[k - 1] + t * (y[k] - y[k - 1]))
+        if k > 0:
+            ankle_y = float(y[k - 1] + _crossing(depth[k - 1], depth[k], widened) * (y[k] - y[k - 1]))
     else:
         ankle_y = sole + (template.ANKLE_HEIGHT / 0.53) * span
     ankle_y = float(np.clip(ankle_y, sole + 0.03 * span, sole + 0.3 * span))
@@ -420,6 +418,14 @@ def _leg_joints(leg: Chain, crotch_y: float):
     toe = np.array([sole_slice.barycenter[0], toe_y, z_back + 0.72 * (z_front - z_back)])
     toe_end = np.array([toe[0], toe_y, z_front])
     return hip, knee, ankle, toe, toe_end
+
+
+def _crossing(before: float, after: float, threshold: float) -> float:
+    """Where, between two samples (0 at ``before``, 1 at ``after``), a value going from one to the
+    other linearly first exceeds ``threshold``."""
+    if after <= before:
+        return 0.0 if before >= threshold else 1.0
+    return float(np.clip((threshold - before) / (after - before), 0.0, 1.0))
 
 
 def _chain_at_height(points: np.ndarray, y: float) -> np.ndarray:
