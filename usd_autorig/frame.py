@@ -39,6 +39,7 @@ class Frame:
     origin: np.ndarray  # world point mapped to the normalised origin (between the feet, on the floor)
     height: float  # world units along up
     forward_source: str = "detected"
+    up_source: str = "stage upAxis"
 
     @property
     def rotation(self) -> np.ndarray:
@@ -133,7 +134,9 @@ def detect_frame(
     left = np.cross(up_vec, fwd)
     left /= np.linalg.norm(left)
     origin = center + low * up_vec
-    return Frame(up=up_vec, forward=fwd, left=left, origin=origin, height=height, forward_source=source)
+    up_source = f"stage upAxis {up_axis.upper()}" if up is None else "given"
+    return Frame(up=up_vec, forward=fwd, left=left, origin=origin, height=height, forward_source=source,
+                 up_source=up_source)
 
 
 def _feet_forward_offset(centroids, areas, heights, low, height, fwd, up) -> float:

@@ -22,6 +22,10 @@ class RigOptions:
     prim: str | None = None  # rig only the meshes under this prim
     debug_dir: str | None = None  # write what each stage saw as PNG images
     weights: bool = True  # compute skin weights (the joints alone are enough for scoring)
+    max_influences: int = 4  # joints per vertex in the written weights
+    profile: str = "mixamo"  # joint naming profile: mixamo, vrm, ue5, or a JSON file's path
+    min_confidence: float | None = None  # refuse a rig whose weakest joint is less sure than this
+    skin_only: bool = False  # bind to the Skeleton already on the stage instead of placing joints
 
 
 @dataclass(frozen=True)
@@ -31,6 +35,10 @@ class Rig:
     skeleton: skeleton.Skeleton  # world-space joints
     weights: object | None  # weights.SkinWeights over character.vertices
     diagnostics: dict = field(default_factory=dict)
+    confidence: np.ndarray | None = None  # (J,) per joint in [0, 1], in skeleton order
+    checks: tuple = ()  # the skeleton checks' results, each passed or not, with its measure
+    warnings: tuple[str, ...] = ()  # what a supervisor should know about this rig
+    timings: dict = field(default_factory=dict)  # seconds per stage
 
 
 # A character's height in metres must lie in this range; outside it the file's units are wrong.
