@@ -41,6 +41,7 @@ kept only when the walk then finds an arm, uses a depth edge only where it means
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -148,6 +149,18 @@ def body_map(sil: Silhouette, where: str = "") -> BodyMap:
         side_path=walk.side_path,
         notes=tuple(notes),
     )
+
+
+def readings(sil: Silhouette, where: str = ""):
+    """The body maps the silhouette allows, most likely first, each as ``(cut, body_map)``: ``cut``
+    is a copy of ``sil`` with that reading's seams cut into its mask (the joints must see them).
+
+    The skeleton checks take the first reading whose skeleton passes; a generator, so that the
+    alternatives are only worked out when the first reading fails.  Raises the first reading's
+    error when the silhouette allows none.
+    """
+    cut = dataclasses.replace(sil, mask=sil.mask.copy())
+    yield cut, body_map(cut, where)
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,8 @@
 
 from __future__ import annotations
 
-import dataclasses
+import contextlib
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,6 +27,21 @@ class RigOptions:
     profile: str = "mixamo"  # joint naming profile: mixamo, vrm, ue5, or a JSON file's path
     min_confidence: float | None = None  # refuse a rig whose weakest joint is less sure than this
     skin_only: bool = False  # bind to the Skeleton already on the stage instead of placing joints
+
+
+class _Clock:
+    """Seconds spent in each named stage (a stage entered twice adds up)."""
+
+    def __init__(self):
+        self.seconds: dict[str, float] = {}
+
+    @contextlib.contextmanager
+    def __call__(self, stage: str):
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[stage] = self.seconds.get(stage, 0.0) + time.perf_counter() - start
 
 
 @dataclass(frozen=True)
@@ -66,9 +82,14 @@ def rig(stage: Usd.Stage, options: RigOptions | None = None) -> Rig:
 def rig_all(stage: Usd.Stage, options: RigOptions | None = None) -> list[Rig]:
     """Rig every character on ``stage`` (characters standing apart are rigged one by one)."""
     options = options or RigOptions()
+    start = time.perf_counter()
     mesh = read.read_character(stage, root=options.prim, time=options.time)
     characters = read.split_characters(mesh)
-    return [_guarded(character, options) for character in characters]
+    seconds = time.perf_counter() - start
+    rigs = [_guarded(character, options) for character in characters]
+    for r in rigs:
+        r.timings["read"] = seconds
+    return rigs
 
 
 def _guarded(character: read.CharacterMesh, options: RigOptions) -> Rig:
@@ -91,7 +112,9 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     mpu = character.meters_per_unit
     if not (np.isfinite(mpu) and mpu > 0):
         raise InputError(f"{where}: the stage's metersPerUnit is {mpu:g}, not a positive number of metres")
-    fr = frame.detect_frame(character.vertices, shaping, character.up_axis, up=up, forward=fwd, where=where)
+    clock = _Clock()
+    with clock("frame"):
+        fr = frame.detect_frame(character.vertices, shaping, character.up_axis, up=up, forward=fwd, where=where)
     metres = fr.height * character.meters_per_unit
     if not MIN_HEIGHT_M <= metres <= MAX_HEIGHT_M:
         raise InputError(f"{where}: the character is {metres:.3g} m tall (metersPerUnit {character.meters_per_unit:g}); "
@@ -105,35 +128,40 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     # The scene holds only the shaping geometry: hidden and proxy parts may lie anywhere.
     remap = np.full(len(local), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
-    scene = RayScene(local[used], remap[shaping])
-    sil = silhouette.frontal_silhouette(scene, lo, hi)
-    bmap = placement = None
-    # The body map cuts the seams it finds (an arm lying against the torso) into the mask it is
-    # given, and the joints must see those cuts: it works on a copy, the frontal grid stays as cast.
-    cut = dataclasses.replace(sil, mask=sil.mask.copy())
+    with clock("ray scene"):
+        scene = RayScene(local[used], remap[shaping])
+    with clock("silhouette and body map"):
+        sil = silhouette.frontal_silhouette(scene, lo, hi)
+    cut = bmap = placement = None
     try:
-        try:
-            bmap = bodymap.body_map(cut, where)
-        except AutoRigError as exc:
-            raise type(exc)(f"{where}: not a humanoid: {exc}") from None
-        try:
-            placement = joints.place_joints(scene, cut, bmap)
-        except AutoRigError as exc:
-            raise type(exc)(f"{where}: {exc}") from None
+        with clock("silhouette and body map"):
+            # Each reading cuts the seams it finds (an arm lying against the torso) into a copy of
+            # the mask, and the joints must see those cuts: the frontal grid stays as cast.
+            try:
+                cut, bmap = next(bodymap.readings(sil, where))
+            except AutoRigError as exc:
+                raise type(exc)(f"{where}: not a humanoid: {exc}") from None
+        with clock("slices and joints"):
+            try:
+                placement = joints.place_joints(scene, cut, bmap)
+            except AutoRigError as exc:
+                raise type(exc)(f"{where}: {exc}") from None
     finally:
         if options.debug_dir:
             from . import preview
 
             # Also on failure: the pictures of the stages that ran show why it failed.
-            preview.debug_images(options.debug_dir, sil, cut, bmap, placement, local, shaping)
+            preview.debug_images(options.debug_dir, sil, cut if cut is not None else sil, bmap, placement,
+                                 local, shaping)
     world = fr.to_world(placement.positions)
     skel = skeleton.build(world, fr.forward, fr.up)
     skin = None
     if options.weights:
         from . import weights
 
-        local_skel = placement.positions
-        skin = weights.compute_weights(local, character.faces, local_skel, skel.parents, skel.names, scene=scene)
+        with clock("weights"):
+            skin = weights.compute_weights(local, character.faces, placement.positions, skel.parents, skel.names,
+                                           scene=scene, max_influences=options.max_influences)
     diagnostics = {
         "frame": fr.describe(),
         "height": fr.height,
@@ -142,7 +170,8 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
         "chains": {k: f"{len(c.points)} slices, stopped: {c.stop_reason}" for k, c in placement.chains.items()},
         "body_map": list(bmap.notes) + list(placement.notes),
     }
-    return Rig(character=character, frame=fr, skeleton=skel, weights=skin, diagnostics=diagnostics)
+    return Rig(character=character, frame=fr, skeleton=skel, weights=skin, diagnostics=diagnostics,
+               timings=clock.seconds)
 
 
 def rig_file(input_path: str, output_path: str, options: RigOptions | None = None, *,
@@ -158,7 +187,9 @@ def rig_file(input_path: str, output_path: str, options: RigOptions | None = Non
 
     options = options or RigOptions()
     write.check_output_path(input_path, output_path, flatten)
+    start = time.perf_counter()
     stage = read.open_stage(input_path)
+    opened = time.perf_counter() - start
     if options.prim is not None and not Sdf.Path.IsValidPathString(options.prim):
         raise UsageError(f"{input_path}: --prim {options.prim!r} is not a valid prim path")
     root = stage.GetPrimAtPath(options.prim) if options.prim else stage.GetPseudoRoot()
@@ -170,7 +201,12 @@ def rig_file(input_path: str, output_path: str, options: RigOptions | None = Non
                     "use --replace to rig it anew"
                 )
     results = rig_all(stage, options)
+    for r in results:
+        r.timings["read"] += opened
+    start = time.perf_counter()
     reports = write.write_rigs(stage, input_path, output_path,
                                [(r.character, r.skeleton, r.weights) for r in results],
                                flatten=flatten, replace=replace, time=options.time)
+    for r in results:
+        r.timings["write"] = time.perf_counter() - start
     return results, reports
