@@ -4,6 +4,11 @@ from .errors import AutoRigError, InputError, NotHumanoidError, RigFailure, Usag
 
 __version__ = "0.1.0"
 
+from . import autorigapi as _autorigapi  # noqa: E402  (after __version__, which the writer records)
+
+# Before any stage is opened, so that USD's schema registry, built once on first use, knows AutoRigAPI.
+_autorigapi.register()
+
 __all__ = [
     "AutoRigError",
     "InputError",

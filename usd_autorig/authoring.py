@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 from pxr import Gf, UsdGeom, UsdSkel, Usd, Vt
 
+from . import naming
 from .errors import RigFailure, UsageError
 from .read import CharacterMesh
 from .skeleton import Skeleton
@@ -38,8 +39,10 @@ def check_rig_data(character: CharacterMesh, skeleton: Skeleton, weights, where:
     return indices.astype(np.int32), values.astype(np.float32)
 
 
-def author_skeleton(work, skel_path, skeleton: Skeleton, skel_world: np.ndarray, notes) -> None:
-    """Bind pose in SkelRoot space, each joint a proper rotation + translation; rest = bind."""
+def author_skeleton(work, skel_path, skeleton: Skeleton, skel_world: np.ndarray, profile: naming.Profile,
+                    notes) -> None:
+    """Bind pose in SkelRoot space, each joint a proper rotation + translation; rest = bind.
+    Joints named by ``profile``."""
     bind = skeleton.world_matrices() @ np.linalg.inv(skel_world)
     u, s, vt = np.linalg.svd(bind[:, :3, :3])
     # Polar decomposition: the nearest rotation.  A mirroring SkelRoot would leave a reflection;
@@ -57,8 +60,9 @@ def author_skeleton(work, skel_path, skeleton: Skeleton, skel_world: np.ndarray,
         if parent >= 0:
             rest[j] = bind[j] @ np.linalg.inv(bind[parent])
     skel = UsdSkel.Skeleton.Define(work, skel_path)
-    skel.CreateJointsAttr(Vt.TokenArray(list(skeleton.paths)))
-    skel.CreateJointNamesAttr(Vt.TokenArray(list(skeleton.names)))
+    tokens = profile.joint_tokens(skeleton.names)
+    skel.CreateJointsAttr(Vt.TokenArray(list(naming.joint_paths(tokens, skeleton.parents))))
+    skel.CreateJointNamesAttr(Vt.TokenArray(list(profile.joint_names(skeleton.names))))
     skel.CreateBindTransformsAttr(Vt.Matrix4dArray.FromNumpy(np.ascontiguousarray(bind)))
     skel.CreateRestTransformsAttr(Vt.Matrix4dArray.FromNumpy(np.ascontiguousarray(rest)))
 

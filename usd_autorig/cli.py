@@ -11,7 +11,7 @@ import sys
 import traceback
 
 from . import __version__
-from .errors import AutoRigError, UsageError
+from .errors import AutoRigError, RigFailure, UsageError
 
 EPILOG = """\
 exit codes:
@@ -52,11 +52,30 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rig only the meshes under this prim (e.g. one character of several)")
     p.add_argument("--replace", action="store_true",
                    help="rig an input that already holds a UsdSkel Skeleton, replacing it")
+    p.add_argument("--profile", default="mixamo", metavar="NAME|FILE.json",
+                   help="joint names: mixamo (default), vrm (VRM 1.0 humanoid), ue5 (Unreal mannequin), "
+                   "or a JSON file mapping our joint names to yours")
     p.add_argument("--debug", default=None, metavar="DIR",
                    help="write PNG images of what each stage saw (silhouette, body map, slices, joints)")
     p.add_argument("--verbose", action="store_true", help="print diagnostics, and a traceback on errors")
     p.add_argument("--version", action="version", version=f"usdautorig {__version__}")
+    p.add_argument("--plugin-path", action=_PrintPluginPath,
+                   help="print the folder of the AutoRigAPI schema's USD plugin (for PXR_PLUGINPATH_NAME) and exit")
     return p
+
+
+class _PrintPluginPath(argparse.Action):
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from .autorigapi import plugin_folder
+
+        folder = plugin_folder()
+        if folder is None:
+            raise RigFailure("usdautorig: the AutoRigAPI schema's plugin folder is missing from this installation")
+        print(folder)
+        parser.exit()
 
 
 def main(argv=None) -> int:
@@ -67,7 +86,7 @@ def main(argv=None) -> int:
         from .pipeline import RigOptions, rig_file
 
         options = RigOptions(time=args.time, up=args.up, forward=args.forward, prim=args.prim,
-                             debug_dir=args.debug)
+                             debug_dir=args.debug, profile=args.profile)
         results, reports = rig_file(args.input, args.output, options, flatten=args.flatten, replace=args.replace)
     except AutoRigError as exc:
         if verbose:

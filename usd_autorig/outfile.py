@@ -90,12 +90,11 @@ def atomic_output(path: str):
 def export(root: Sdf.Layer, out: str, in_layer, input_path: str, flatten: bool, where: str) -> None:
     ext = extension(out)
     if not flatten:
-        rel = os.path.relpath(os.path.abspath(input_path), os.path.dirname(out)).replace(os.sep, "/")
         # A copy, so that the working stage does not recompose against an unresolvable path.
         final = Sdf.Layer.CreateAnonymous(ext)
         final.TransferContent(root)
         final.subLayerPaths.clear()
-        final.subLayerPaths.append(rel if rel.startswith("../") else f"./{rel}")
+        final.subLayerPaths.append(input_reference(input_path, out))
     else:
         final = root
     try:
@@ -116,6 +115,12 @@ def export(root: Sdf.Layer, out: str, in_layer, input_path: str, flatten: bool, 
         raise UsageError(f"{where}: cannot write: {first_line(exc)}") from None
     except OSError as exc:
         raise UsageError(f"{where}: cannot write: {exc.strerror or exc}") from None
+
+
+def input_reference(input_path: str, out: str) -> str:
+    """IN as OUT refers to it: relative to OUT's folder, so that the pair can move together."""
+    rel = os.path.relpath(os.path.abspath(input_path), os.path.dirname(out)).replace(os.sep, "/")
+    return rel if rel.startswith("../") else f"./{rel}"
 
 
 def extension(path: str) -> str:

@@ -182,11 +182,12 @@ def rig_file(input_path: str, output_path: str, options: RigOptions | None = Non
     Returns ``(rigs, write_reports)``, one of each per character.  The output path is checked before any work is done, and the
     file appears only once it is whole.
     """
-    from . import write
+    from . import naming, write
     from pxr import UsdSkel
 
     options = options or RigOptions()
     write.check_output_path(input_path, output_path, flatten)
+    profile = naming.load(options.profile)
     start = time.perf_counter()
     stage = read.open_stage(input_path)
     opened = time.perf_counter() - start
@@ -205,8 +206,18 @@ def rig_file(input_path: str, output_path: str, options: RigOptions | None = Non
         r.timings["read"] += opened
     start = time.perf_counter()
     reports = write.write_rigs(stage, input_path, output_path,
-                               [(r.character, r.skeleton, r.weights) for r in results],
-                               flatten=flatten, replace=replace, time=options.time)
+                               [(r.character, r.skeleton, r.weights, _record(r)) for r in results],
+                               flatten=flatten, replace=replace, time=options.time, profile=profile)
     for r in results:
         r.timings["write"] = time.perf_counter() - start
     return results, reports
+
+
+def _record(r: Rig):
+    """What the SkelRoot's AutoRigAPI records about ``r`` (the writer adds the tool and the input)."""
+    from .write import RigRecord
+
+    confidence = None if r.confidence is None else float(np.min(r.confidence))  # the weakest joint's
+    return RigRecord(up=r.frame.up, up_source=r.frame.up_source, forward=r.frame.forward,
+                     forward_source=r.frame.forward_source, joint_confidence=r.confidence,
+                     confidence=confidence, warnings=tuple(r.warnings))

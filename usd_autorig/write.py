@@ -16,9 +16,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from pxr import Sdf, Tf, Usd, UsdSkel
 
+from . import __version__, autorigapi, naming
 from .authoring import author_metadata, author_skeleton, bind_mesh, bind_rigid_extras, check_rig_data
 from .errors import RigFailure, UsageError
-from .outfile import EXTENSIONS, atomic_output, check_output_path, export, first_line, same_file
+from .autorigapi import RigRecord, file_sha256
+from .outfile import EXTENSIONS, atomic_output, check_output_path, export, first_line, input_reference, same_file
 from .read import CharacterMesh
 from .skeleton import Skeleton
 from .skelroot import (bake_intermediates, check_placement, choose_skel_root, handle_old_rigs, make_real,
@@ -26,7 +28,7 @@ from .skelroot import (bake_intermediates, check_placement, choose_skel_root, ha
                        wrap_at_root)
 from .validation import REST_POSE_TOLERANCE, character_height, rest_pose_check, rest_pose_error, validate
 
-__all__ = ["EXTENSIONS", "REST_POSE_TOLERANCE", "WriteReport", "atomic_output", "check_output_path",
+__all__ = ["EXTENSIONS", "REST_POSE_TOLERANCE", "RigRecord", "WriteReport", "atomic_output", "check_output_path",
            "rest_pose_error", "validate", "write_rig", "write_rigs"]
 
 
@@ -50,14 +52,18 @@ def write_rig(
     flatten: bool = False,
     replace: bool = False,
     time: float | None = None,
+    record: RigRecord | None = None,
+    profile: str | naming.Profile = naming.DEFAULT,
 ) -> WriteReport:
     """Author the rig for ``character`` (read from ``stage``, opened on ``input_path``) into OUT.
 
     ``weights`` is any object with ``.indices`` (N, K) int and ``.weights`` (N, K) float arrays,
-    N = len(character.vertices), rows into ``skeleton.names``.
+    N = len(character.vertices), rows into ``skeleton.names``.  ``record`` is what the SkelRoot's
+    AutoRigAPI says about the rig beyond the tool, the profile and the input (None: only those);
+    ``profile`` names the joints (``naming.load``).
     """
-    return write_rigs(stage, input_path, output_path, [(character, skeleton, weights)],
-                      flatten=flatten, replace=replace, time=time)[0]
+    return write_rigs(stage, input_path, output_path, [(character, skeleton, weights, record)],
+                      flatten=flatten, replace=replace, time=time, profile=profile)[0]
 
 
 def write_rigs(
@@ -69,13 +75,15 @@ def write_rigs(
     flatten: bool = False,
     replace: bool = False,
     time: float | None = None,
+    profile: str | naming.Profile = naming.DEFAULT,
 ) -> list[WriteReport]:
     """Author several characters' rigs, each under its own SkelRoot, into one OUT.
 
-    ``rigs`` is a sequence of ``(character, skeleton, weights)``; the characters' meshes must not
-    share a SkelRoot (their common ancestors must differ).
+    ``rigs`` is a sequence of ``(character, skeleton, weights, record)`` (see :func:`write_rig`);
+    the characters' meshes must not share a SkelRoot (their common ancestors must differ).
     """
     out = check_output_path(input_path, output_path, flatten)
+    profile = naming.load(profile)
     if not rigs:
         raise RigFailure(f"{output_path}: nothing to write")
     if time is None:
@@ -88,21 +96,25 @@ def write_rigs(
         raise RigFailure(f"{input_path}: the input layer has unsaved edits in memory; OUT would not match IN")
     if any(same_file(layer.realPath, out) for layer in stage.GetUsedLayers() if layer.realPath):
         raise UsageError(f"{output_path}: is a layer the input depends on; writing it would change IN")
-    checked = [check_rig_data(c, s, w, output_path) for c, s, w in rigs]
+    checked = [check_rig_data(c, s, w, output_path) for c, s, w, _ in rigs]
+    input_sha256 = file_sha256(input_path)
 
     reports = []
     try:
         work, root = working_stage(stage, in_layer, flatten)
-        for (character, skeleton, _), (indices, values) in zip(rigs, checked):
+        for (character, skeleton, _, record), (indices, values) in zip(rigs, checked):
             skel_root_path, skel_path, paths, notes = _author_rig(
-                work, character, skeleton, indices, values, flatten, replace, tc, output_path
+                work, character, skeleton, indices, values, flatten, replace, tc, output_path, profile
             )
             if any(r.skel_root == str(skel_root_path) for r in reports):
                 raise RigFailure(f"{output_path}: two characters would share the SkelRoot {skel_root_path}")
+            autorigapi.author(work.GetPrimAtPath(skel_root_path), version=__version__, profile=profile.label,
+                              input_layer=input_reference(input_path, out), input_sha256=input_sha256,
+                              record=record, joint_count=len(skeleton.names), where=output_path)
             reports.append(WriteReport(output_path=out, skel_root=str(skel_root_path), skeleton=str(skel_path),
                                        bound_meshes=[str(p) for p in paths], notes=notes))
         author_metadata(work, in_layer, rigs[0][0], Sdf.Path(reports[0].skel_root), flatten, reports[0].notes)
-        height = max(character_height(c.vertices, c.up_axis) for c, _, _ in rigs)
+        height = max(character_height(c.vertices, c.up_axis) for c, _, _, _ in rigs)
         error, problems = rest_pose_check(work, tc, height)
         if problems:
             raise RigFailure(f"{output_path}: UsdSkel does not accept the rig: {problems[0]}")
@@ -114,7 +126,7 @@ def write_rigs(
     return reports
 
 
-def _author_rig(work, character, skeleton, indices, values, flatten, replace, tc, output_path):
+def _author_rig(work, character, skeleton, indices, values, flatten, replace, tc, output_path, profile):
     """Author one character's rig on the working stage; return what was made."""
     notes: list[str] = []
     paths = [Sdf.Path(p.path) for p in character.parts]
@@ -140,7 +152,7 @@ def _author_rig(work, character, skeleton, indices, values, flatten, replace, tc
 
     skel_world = snapshot[skel_root_path]
     skel_path = unique_child(work, skel_root_path, "Skeleton")
-    author_skeleton(work, skel_path, skeleton, skel_world, notes)
+    author_skeleton(work, skel_path, skeleton, skel_world, profile, notes)
     UsdSkel.BindingAPI.Apply(work.GetPrimAtPath(skel_root_path)).CreateSkeletonRel().SetTargets([skel_path])
     for i, path in enumerate(paths):
         sl = character.part_slice(i)
