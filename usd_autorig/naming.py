@@ -97,7 +97,8 @@ def _read_mapping(path: str) -> dict:
     unknown = [k for k in mapping if k not in template.INDEX]
     if unknown:
         raise UsageError(f"{path}: the naming profile names joints the template does not have: "
-                         f"{', '.join(map(repr, unknown[:5]))} (ours: {', '.join(template.JOINT_NAMES)})")
+                         f"{', '.join(map(repr, unknown[:5]))} (ours are Mixamo's without the prefix: Hips, "
+                         "Spine1, LeftArm, LeftForeArm, LeftUpLeg, LeftToe_End, ...)")
     bad = [k for k, v in mapping.items() if not isinstance(v, str) or not v.strip() or v != v.strip()]
     if bad:
         raise UsageError(f"{path}: the naming profile gives {bad[0]!r} no usable name "
