@@ -86,6 +86,10 @@ def test_a_box_is_not_a_humanoid(tmp_path):
 
 def test_every_shared_character_writes_a_valid_rig(shared_assets, tmp_path):
     """The whole step on real characters: validators clean, UsdSkel's rest pose on the mesh."""
+    import hashlib
+
+    from pxr import Usd
+
     from usd_autorig.pipeline import rig_file
     from usd_autorig.write import rest_pose_error, validate
 
@@ -93,11 +97,24 @@ def test_every_shared_character_writes_a_valid_rig(shared_assets, tmp_path):
     for joints_path in sorted(shared_assets.glob("*.joints.json")):
         name = joints_path.name[: -len(".joints.json")]
         out = tmp_path / f"{name}_rig.usdc"
-        rig_file(str(shared_assets / f"{name}.usda"), str(out))
+        source = shared_assets / f"{name}.usda"
+        (result,), (report,) = rig_file(str(source), str(out))
         errors = validate(str(out))
         error = rest_pose_error(str(out))
         if errors or error > 1e-4:
             problems[name] = (errors[:3], error)
+        # Every rig says what made it, from what, and how sure it is (AutoRigAPI).
+        stage = Usd.Stage.Open(str(out))
+        root = stage.GetPrimAtPath(report.skel_root)
+        values = {a.GetName(): a.Get() for a in root.GetAttributes() if a.GetName().startswith("autorig:")}
+        expected = {"autorig:inputSha256": hashlib.sha256(source.read_bytes()).hexdigest(),
+                    "autorig:upSource": result.frame.up_source, "autorig:forwardSource": result.frame.forward_source,
+                    "autorig:namingProfile": "mixamo"}
+        wrong = [k for k, v in expected.items() if values.get(k) != v]
+        if result.confidence is not None and len(values.get("autorig:jointConfidence") or []) != len(result.skeleton.names):
+            wrong.append("autorig:jointConfidence")
+        if not root.HasAPI("AutoRigAPI") or wrong:
+            problems[name] = f"AutoRigAPI {'wrong: ' + ', '.join(wrong) if wrong else 'not applied'}"
     assert not problems, problems
 
 
