@@ -1,4 +1,5 @@
-"""``usdautorig IN OUT``: a thin shell over :func:`usd_autorig.pipeline.rig_file`.
+"""``usdautorig IN OUT``: a thin shell over :func:`usd_autorig.pipeline.rig_file`;
+``usdautorig batch IN... -o DIR`` (:mod:`usd_autorig.batch`) runs the same :func:`run` per file.
 
 Exit codes: 0 rigged; 2 usage (bad arguments, missing input, bad output path); 3 input rejected
 (broken, nothing to rig, not a humanoid); 4 rigging failed on an input that looked riggable.
@@ -7,8 +8,11 @@ Exit codes: 0 rigged; 2 usage (bad arguments, missing input, bad output path); 3
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import time
 import traceback
+from dataclasses import dataclass, field
 
 from . import __version__
 from .errors import AutoRigError, UsageError
@@ -34,12 +38,28 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="usdautorig",
         description="Rig a humanoid USD character: place a skeleton inside its meshes with Embree "
-        "raycasts (Lopez & Poirel 2013), compute skin weights, and author UsdSkel.",
+        "raycasts (Lopez & Poirel 2013), compute skin weights, and author UsdSkel.  "
+        "`usdautorig batch --help` rigs many files.",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("input", metavar="IN", help="input stage (.usd, .usda, .usdc, .usdz)")
     p.add_argument("output", metavar="OUT", help="output stage (.usd, .usda, .usdc; .usdz with --flatten)")
+    add_rig_arguments(p)
+    p.add_argument("--debug", default=None, metavar="DIR",
+                   help="write PNG images of what each stage saw (silhouette, body map, slices, joints)")
+    p.add_argument("--report", default=None, metavar="FILE.json",
+                   help="write what the run did as JSON (timings, frame, joints, weights, warnings, "
+                   "versions); also on a refused input, with the reason")
+    p.add_argument("--preview", default=None, metavar="FILE.png",
+                   help="write one review image: front and side, weights as colours, the skeleton over them")
+    p.add_argument("--verbose", action="store_true", help="print diagnostics, and a traceback on errors")
+    p.add_argument("--version", action="version", version=f"usdautorig {__version__}")
+    return p
+
+
+def add_rig_arguments(p: argparse.ArgumentParser) -> None:
+    """The options that decide the rig itself, shared by a single run and a batch."""
     p.add_argument("--flatten", action="store_true",
                    help="write one self-contained stage instead of a layer over IN")
     p.add_argument("--time", type=float, default=None, metavar="T",
@@ -52,23 +72,112 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rig only the meshes under this prim (e.g. one character of several)")
     p.add_argument("--replace", action="store_true",
                    help="rig an input that already holds a UsdSkel Skeleton, replacing it")
-    p.add_argument("--debug", default=None, metavar="DIR",
-                   help="write PNG images of what each stage saw (silhouette, body map, slices, joints)")
-    p.add_argument("--verbose", action="store_true", help="print diagnostics, and a traceback on errors")
-    p.add_argument("--version", action="version", version=f"usdautorig {__version__}")
-    return p
+
+
+def rig_options(args, debug_dir=None):
+    from .pipeline import RigOptions
+
+    return RigOptions(time=args.time, up=args.up, forward=args.forward, prim=args.prim, debug_dir=debug_dir)
+
+
+@dataclass
+class Outcome:
+    """What one run did: the exit code and, when it failed, the one-line reason."""
+
+    input: str
+    output: str
+    exit_code: int
+    reason: str | None = None  # the error line without the "usdautorig: error:" prefix
+    seconds: float = 0.0
+    rigs: list = field(default_factory=list)
+    write_reports: list = field(default_factory=list)
+    report: str | None = None
+    preview: str | None = None
+
+    @property
+    def confidence(self) -> float | None:
+        from .report import overall_confidence
+
+        values = [c for c in (overall_confidence(r) for r in self.rigs) if c is not None]
+        return min(values) if values else None
+
+
+def run(input_path: str, output_path: str, options=None, *, flatten: bool = False, replace: bool = False,
+        report: str | None = None, preview: str | None = None, verbose: bool = False) -> Outcome:
+    """Rig one file as ``usdautorig IN OUT`` does, mapping every failure to an exit code and a line.
+
+    KeyboardInterrupt passes through (the caller decides what an interrupt means).
+    """
+    from .pipeline import rig_file
+
+    start = time.perf_counter()
+    outcome = Outcome(input=input_path, output=output_path, exit_code=0, report=report, preview=preview)
+    report_writable = False
+    try:
+        if report is not None:
+            _check_side_output(report, "--report", ".json", (input_path, output_path))
+            report_writable = True
+        if preview is not None:
+            _check_side_output(preview, "--preview", ".png", (input_path, output_path, report))
+        outcome.rigs, outcome.write_reports = rig_file(input_path, output_path, options, flatten=flatten,
+                                                       replace=replace)
+        if preview is not None:
+            from . import review
+
+            review.write_preview(preview, outcome.rigs, title=os.path.basename(input_path))
+    except AutoRigError as exc:
+        if verbose:
+            traceback.print_exc()
+        outcome.exit_code, outcome.reason = exc.exit_code, str(exc)
+    except Exception as exc:  # never a bare traceback in a batch log
+        if verbose:
+            traceback.print_exc()
+        first = " ".join(str(exc).split())[:200]
+        outcome.exit_code = 4
+        outcome.reason = (f"{input_path}: rigging failed on an input that looked riggable "
+                          f"(internal error: {type(exc).__name__}: {first})")
+    outcome.seconds = time.perf_counter() - start
+    if report_writable:
+        from . import report as report_module
+
+        data = report_module.build(input_path, output_path, outcome.exit_code, outcome.reason, outcome.seconds,
+                                   outcome.rigs, outcome.write_reports, options,
+                                   preview=preview if outcome.exit_code == 0 else None)
+        try:
+            report_module.write(report, data)
+        except (OSError, AutoRigError) as exc:
+            if outcome.exit_code == 0:
+                outcome.exit_code, outcome.reason = 2, f"{report}: cannot write the report: {exc}"
+    return outcome
+
+
+def _check_side_output(path: str, what: str, ext: str, inputs) -> None:
+    """A report or preview path must be writable before any work is done."""
+    absolute = os.path.abspath(path)
+    parent = os.path.dirname(absolute)
+    if not path.lower().endswith(ext):
+        raise UsageError(f"{path}: {what} needs a {ext} file name")
+    if not os.path.isdir(parent):
+        raise UsageError(f"{path}: {what} directory {parent} does not exist")
+    if os.path.isdir(absolute):
+        raise UsageError(f"{path}: {what} is a directory")
+    if not os.access(parent, os.W_OK):
+        raise UsageError(f"{path}: {what} directory {parent} is not writable")
+    if any(os.path.abspath(p) == absolute for p in inputs):
+        raise UsageError(f"{path}: {what} is the input or the output file")
 
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "batch":  # a file named "batch" is ./batch
+        from . import batch
+
+        return batch.main(argv[1:])
     verbose = "--verbose" in argv
     try:
         args = build_parser().parse_args(argv)
-        from .pipeline import RigOptions, rig_file
-
-        options = RigOptions(time=args.time, up=args.up, forward=args.forward, prim=args.prim,
-                             debug_dir=args.debug)
-        results, reports = rig_file(args.input, args.output, options, flatten=args.flatten, replace=args.replace)
+        outcome = run(args.input, args.output, rig_options(args, args.debug), flatten=args.flatten,
+                      replace=args.replace, report=args.report, preview=args.preview, verbose=verbose)
     except AutoRigError as exc:
         if verbose:
             traceback.print_exc()
@@ -77,13 +186,10 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         _error("usdautorig: interrupted; nothing was written")
         return 130
-    except Exception as exc:  # never a bare traceback in a batch log
-        if verbose:
-            traceback.print_exc()
-        first = " ".join(str(exc).split())[:200]
-        _error(f"usdautorig: error: {args_input(argv)}: rigging failed on an input that looked riggable "
-               f"(internal error: {type(exc).__name__}: {first})")
-        return 4
+    if outcome.exit_code != 0:
+        _error(f"usdautorig: error: {outcome.reason}")
+        return outcome.exit_code
+    results, reports = outcome.rigs, outcome.write_reports
     if len(results) > 1:
         print(f"usdautorig: {args.input} holds {len(results)} characters standing apart: rigging each under its own SkelRoot")
     for result, report in zip(results, reports):
@@ -126,11 +232,6 @@ def fit_line(line: str, limit: int = MAX_LINE) -> str:
 
 # A shortened path keeps this many of its characters (its root and its last few names).
 _PATH_KEEP = 40
-
-
-def args_input(argv) -> str:
-    positional = [a for a in argv if not a.startswith("-")]
-    return positional[0] if positional else "IN"
 
 
 if __name__ == "__main__":
