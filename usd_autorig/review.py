@@ -93,6 +93,8 @@ def _views(rig):
     for axes, depth, toward in (((0, 1), -local[:, 2], np.array([0.0, 0.0, 1.0])),
                                 ((2, 1), local[:, 0], np.array([-1.0, 0.0, 0.0]))):
         view = _View(lo=lo[list(axes)], hi=hi[list(axes)], axes=axes)
+        # One scale for both views (the widest extent of the three), so that they compare.
+        view.scale = (_SIZE - 20) / max(hi - lo)
         pixels = _shaded(view, local, depth, faces, colours, dominant, toward)
         view.image = Image.fromarray(pixels)
         _draw_skeleton(view, rig, joints, labels=axes == (0, 1))
@@ -159,11 +161,13 @@ def _draw_skeleton(view, rig, joints, labels: bool) -> None:
 
 
 def _crop(image, view, lo, hi):
-    """The panel narrowed to what it shows (a side view is a third as wide as it is tall)."""
-    left, right = view.px(np.array([lo, hi]))[:, 0]
+    """The panel narrowed to what it shows (a side view is a third as wide as it is tall, a T-pose
+    twice as wide as it is tall); both views share their vertical extent, so they stay aligned."""
+    (left, bottom), (right, top) = view.px(np.array([lo, hi]))
     x0 = int(max(0, np.floor(left) - _MARGIN - 40))
     x1 = int(min(image.width, np.ceil(right) + _MARGIN + 40))
-    return image.crop((x0, 0, x1, image.height))
+    y0 = int(max(0, np.floor(top) - _MARGIN))
+    return image.crop((x0, y0, x1, image.height))
 
 
 def _summary(rig) -> str:
