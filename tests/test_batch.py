@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -14,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from usd_autorig import batch
+from usd_autorig.pipeline import RigOptions
 
 TIMEOUT = 600
 SHARED_THREE = ("CesiumMan", "KayKit_Rogue", "Quaternius_Female_Casual")
@@ -170,3 +172,21 @@ def test_shared_characters_batch_as_single_runs(shared_assets, tmp_path):
     proc = run_cli("batch", *inputs, "-o", out)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert_same_as_single_runs(inputs, out)
+
+
+def crash_on_poison(job):
+    """A worker that dies on one file as a segfault would (no exception, no cleanup)."""
+    if "poison" in job.input:
+        os._exit(139)
+    return batch.rig_job(job)
+
+
+def test_a_worker_that_dies_fails_only_its_own_file(tmp_path, example_usda):
+    inputs = copies(example_usda, tmp_path / "in", ["hero_a", "poison", "hero_b"])
+    out = tmp_path / "out"
+    out.mkdir()
+    jobs = [batch.Job(input=str(p), output=str(out / p.name), options=RigOptions()) for p in inputs]
+    rows = batch.run_local(jobs, 2, lambda row: None, work=crash_on_poison)
+    assert [r.result for r in rows] == ["rigged", "failed", "rigged"]
+    assert rows[1].exit_code == 4 and "worker process died" in rows[1].reason and "poison" in rows[1].reason
+    assert sorted(p.name for p in out.iterdir()) == ["hero_a.usda", "hero_b.usda"]

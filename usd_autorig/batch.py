@@ -113,27 +113,42 @@ def plan(args) -> list[Job]:
     return jobs
 
 
-def run_local(jobs: list[Job], workers: int, progress) -> list[Row]:
+def run_local(jobs: list[Job], workers: int, progress, work=None) -> list[Row]:
+    """``work`` (default :func:`rig_job`) is what each worker runs on a job: tests pass one that crashes."""
+    work = work or rig_job
     if workers == 1:  # no process to start: the same call, in this process
         rows = []
         for job in jobs:
-            rows.append(rig_job(job))
+            rows.append(work(job))
             progress(rows[-1])
         return rows
-    method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
     rows: dict[int, Row] = {}
+    lost = _pool_run(jobs, range(len(jobs)), workers, work, rows, progress)
+    # A worker that died (a crash in a native library, the OOM killer) broke the pool and took every
+    # job then queued with it: each of those runs again alone, so only the file that kills its worker
+    # fails, and says so.
+    for k in lost:
+        if _pool_run(jobs, [k], 1, work, rows, progress):
+            rows[k] = _lost(jobs[k], "the worker process died while rigging it (a crash, or out of memory)")
+            progress(rows[k])
+    return [rows[k] for k in range(len(jobs))]
+
+
+def _pool_run(jobs, indices, workers, work, rows, progress) -> list[int]:
+    """Run ``jobs[k]`` for k in ``indices`` on a fresh process pool; return the ks a dead worker lost."""
+    method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    lost = []
     with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context(method)) as pool:
-        futures = {pool.submit(rig_job, job): k for k, job in enumerate(jobs)}
+        futures = {pool.submit(work, jobs[k]): k for k in indices}
         for future in as_completed(futures):
             k = futures[future]
             try:
                 rows[k] = future.result()
             except BrokenProcessPool:
-                # A worker died (a crash in a native library, the OOM killer): this file and every
-                # file then queued fail, each saying so; nothing half-written (OUT is atomic).
-                rows[k] = _lost(jobs[k], "the worker process died while rigging it or a file queued with it")
+                lost.append(k)
+                continue
             progress(rows[k])
-    return [rows[k] for k in range(len(jobs))]
+    return sorted(lost)
 
 
 def run_dask(jobs: list[Job], address: str, progress) -> list[Row]:
