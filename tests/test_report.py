@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 import subprocess
@@ -38,6 +39,7 @@ def test_report_says_what_was_rigged_from_what(rigged):
     src, out, data, png = rigged
     assert data["result"] == "rigged" and data["exit_code"] == 0 and data["reason"] is None
     assert data["input"] == str(src.resolve()) and data["output"] == str(out.resolve())
+    assert data["input_sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
     assert data["preview"] == str(png.resolve())
     assert data["versions"]["pxr"] == ".".join(map(str, Usd.GetVersion()))
     assert data["versions"]["usd_autorig"] and data["versions"]["numpy"] == np.__version__
@@ -110,6 +112,7 @@ def test_a_refused_input_gets_a_report_with_its_reason(tmp_path):
     assert data["result"] == "rejected" and data["exit_code"] == 3
     assert data["reason"] in proc.stderr and "broken.usda" in data["reason"]
     assert data["characters"] == [] and data["confidence"] is None
+    assert data["input_sha256"] == hashlib.sha256(bad.read_bytes()).hexdigest()
     assert not (tmp_path / "out.usda").exists()
 
 

@@ -13,6 +13,7 @@ without parsing logs.  The report is written atomically, like OUT.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import importlib.metadata
 import json
 import os
@@ -111,6 +112,7 @@ def build(input_path: str, output_path: str, exit_code: int, reason: str | None,
     return {
         "schema": SCHEMA,
         "input": os.path.abspath(input_path),
+        "input_sha256": file_sha256(input_path),
         "output": os.path.abspath(output_path),
         "preview": os.path.abspath(preview) if preview else None,
         "result": RESULTS.get(exit_code, "failed"),
@@ -122,6 +124,18 @@ def build(input_path: str, output_path: str, exit_code: int, reason: str | None,
         "confidence": min((c for c in (overall_confidence(r) for r in rigs) if c is not None), default=None),
         "characters": [character_report(r, w) for r, w in zip(rigs, reports)],
     }
+
+
+def file_sha256(path: str) -> str | None:
+    """The input file's content hash (its root layer only), so a report names the exact bytes it rigged."""
+    try:
+        digest = hashlib.sha256()
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                digest.update(block)
+        return digest.hexdigest()
+    except OSError:  # a missing or unreadable input: its report says why elsewhere
+        return None
 
 
 def write(path: str, report: dict) -> str:
