@@ -59,3 +59,17 @@ def test_low_confidence_joints_are_ringed(example_rig):
     doubtful = dataclasses.replace(example_rig, confidence=unsure)
     assert _ring_pixels(review.render([sure])) < 50
     assert _ring_pixels(review.render([doubtful])) > 300
+
+
+def test_preview_alone_from_the_command_line(tmp_path, example_usda):
+    import subprocess
+    import sys
+
+    png = tmp_path / "p.png"
+    proc = subprocess.run([sys.executable, "-m", "usd_autorig.cli", str(example_usda), str(tmp_path / "o.usda"),
+                           "--preview", str(png)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert Image.open(png).format == "PNG"
+    proc = subprocess.run([sys.executable, "-m", "usd_autorig.cli", str(example_usda), str(tmp_path / "o2.usda"),
+                           "--preview", str(tmp_path / "p.jpg")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and ".png" in proc.stderr and not (tmp_path / "o2.usda").exists()

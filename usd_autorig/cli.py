@@ -15,7 +15,7 @@ import traceback
 from dataclasses import dataclass, field
 
 from . import __version__
-from .errors import AutoRigError, UsageError
+from .errors import AutoRigError, RigFailure, UsageError
 
 EPILOG = """\
 exit codes:
@@ -122,9 +122,7 @@ def run(input_path: str, output_path: str, options=None, *, flatten: bool = Fals
         outcome.rigs, outcome.write_reports = rig_file(input_path, output_path, options, flatten=flatten,
                                                        replace=replace)
         if preview is not None:
-            from . import review
-
-            review.write_preview(preview, outcome.rigs, title=os.path.basename(input_path))
+            _write_preview(preview, outcome, verbose)
     except AutoRigError as exc:
         if verbose:
             traceback.print_exc()
@@ -151,6 +149,19 @@ def run(input_path: str, output_path: str, options=None, *, flatten: bool = Fals
     return outcome
 
 
+def _write_preview(preview: str, outcome: Outcome, verbose: bool) -> None:
+    from . import review
+
+    try:
+        review.write_preview(preview, outcome.rigs, title=os.path.basename(outcome.input))
+    except Exception as exc:  # OUT is whole and written: say so, and that only the picture failed
+        if verbose:
+            traceback.print_exc()
+        first = " ".join(str(exc).split())[:200]
+        raise RigFailure(f"{preview}: could not draw the preview ({type(exc).__name__}: {first}); "
+                         f"the rig was written to {outcome.output}") from exc
+
+
 def _check_side_output(path: str, what: str, ext: str, inputs) -> None:
     """A report or preview path must be writable before any work is done."""
     absolute = os.path.abspath(path)
@@ -163,7 +174,7 @@ def _check_side_output(path: str, what: str, ext: str, inputs) -> None:
         raise UsageError(f"{path}: {what} is a directory")
     if not os.access(parent, os.W_OK):
         raise UsageError(f"{path}: {what} directory {parent} is not writable")
-    if any(os.path.abspath(p) == absolute for p in inputs):
+    if any(p is not None and os.path.abspath(p) == absolute for p in inputs):
         raise UsageError(f"{path}: {what} is the input or the output file")
 
 
