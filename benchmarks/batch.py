@@ -12,7 +12,9 @@ and the bytes compare.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import glob
+import io
 import json
 import os
 import statistics
@@ -51,7 +53,8 @@ def run_mode(mode: str, inputs: list[str], out: Path, reports: Path | None = Non
         from usd_autorig import batch
 
         # The cluster's start is part of what a user waits for.
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+                contextlib.redirect_stdout(io.StringIO()):  # the batch's own table: the summary has it
             batch.main([*inputs, "-o", str(out), "--scheduler", cluster.scheduler_address, "--summary",
                         str(summary), *extra])
     seconds = time.perf_counter() - start
