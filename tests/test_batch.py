@@ -21,6 +21,18 @@ TIMEOUT = 600
 SHARED_THREE = ("CesiumMan", "KayKit_Rogue", "Quaternius_Female_Casual")
 
 
+def need_distributed():
+    """dask.distributed, which the test extra installs: skipping the cluster test in CI would prove nothing."""
+    try:
+        import distributed
+    except ImportError:
+        message = "dask.distributed is not installed (pip install 'usd-autorig[cluster]')"
+        if os.environ.get("CI"):
+            pytest.fail(f"{message} (CI is set: the test extra must bring it)")
+        pytest.skip(message)
+    return distributed
+
+
 def run_cli(*args) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "usd_autorig.cli", *map(str, args)], capture_output=True,
                           text=True, timeout=TIMEOUT)
@@ -131,7 +143,7 @@ def test_local_worker_processes_write_the_single_run_bytes(tmp_path, example_usd
 
 
 def test_dask_local_cluster_runs_the_same_jobs(mixed, tmp_path, capsys):
-    distributed = pytest.importorskip("distributed", reason="dask.distributed is not installed (the 'cluster' extra)")
+    distributed = need_distributed()
     good, broken, _, out = mixed
     summary = tmp_path / "summary.csv"
     # Threads in this process: starting worker processes costs more than the two jobs here.
@@ -147,7 +159,7 @@ def test_dask_local_cluster_runs_the_same_jobs(mixed, tmp_path, capsys):
 
 
 def test_an_unreachable_scheduler_is_one_usage_line(tmp_path, example_usda, capsys):
-    pytest.importorskip("distributed", reason="dask.distributed is not installed (the 'cluster' extra)")
+    need_distributed()
     code = batch.main([str(example_usda), "-o", str(tmp_path), "--scheduler", "tcp://127.0.0.1:9"])
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
