@@ -202,3 +202,11 @@ def test_a_worker_that_dies_fails_only_its_own_file(tmp_path, example_usda):
     assert [r.result for r in rows] == ["rigged", "failed", "rigged"]
     assert rows[1].exit_code == 4 and "worker process died" in rows[1].reason and "poison" in rows[1].reason
     assert sorted(p.name for p in out.iterdir()) == ["hero_a.usda", "hero_b.usda"]
+
+
+def test_bad_arguments_are_one_usage_line(capsys, tmp_path):
+    assert batch.main(["-o", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["usdautorig batch: error: the following arguments are required: IN (see usdautorig batch --help)"]
+    assert batch.main(["x.usda", "-o", str(tmp_path), "-j", "0"]) == 2
+    assert "needs at least one worker" in capsys.readouterr().err

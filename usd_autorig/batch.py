@@ -70,8 +70,13 @@ def rig_job(job: Job) -> Row:
                reason=outcome.reason or "")
 
 
+class _BatchParser(_Parser):
+    def error(self, message):  # exit 2, one line, pointing at this subcommand's help
+        raise UsageError(f"{message} (see usdautorig batch --help)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="usdautorig batch", description="Rig many humanoid USD characters; go on past failures.",
+    p = _BatchParser(prog="usdautorig batch", description="Rig many humanoid USD characters; go on past failures.",
                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("inputs", metavar="IN", nargs="+", help="input stages")
     p.add_argument("-o", "--output-dir", required=True, metavar="OUT_DIR", help="directory for the rigged stages")
@@ -211,7 +216,6 @@ def write_summary(path: str, rows: list[Row]) -> None:
 
 
 def main(argv) -> int:
-    verbose = "--verbose" in argv
     start = time.perf_counter()
     try:
         args = build_parser().parse_args(argv)
