@@ -210,3 +210,7 @@ def test_bad_arguments_are_one_usage_line(capsys, tmp_path):
     assert err == ["usdautorig batch: error: the following arguments are required: IN (see usdautorig batch --help)"]
     assert batch.main(["x.usda", "-o", str(tmp_path), "-j", "0"]) == 2
     assert "needs at least one worker" in capsys.readouterr().err
+    # A summary that could not be written at the end is refused before any work.
+    assert batch.main(["x.usda", "-o", str(tmp_path), "--summary", str(tmp_path / "no" / "s.csv")]) == 2
+    assert "--summary directory" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

@@ -24,7 +24,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 
-from .cli import _Parser, add_rig_arguments, fit_line, rig_options, run
+from .cli import _Parser, _check_side_output, add_rig_arguments, fit_line, rig_options, run
 from .errors import AutoRigError, UsageError
 
 EPILOG = """\
@@ -100,8 +100,11 @@ def plan(args) -> list[Job]:
             raise UsageError(f"{directory}: {what} directory does not exist")
     if args.jobs < 1:
         raise UsageError(f"-j {args.jobs}: needs at least one worker")
-    if args.summary is not None and os.path.splitext(args.summary)[1].lower() not in (".csv", ".json"):
-        raise UsageError(f"{args.summary}: --summary must end in .csv or .json")
+    if args.summary is not None:
+        ext = os.path.splitext(args.summary)[1].lower()
+        if ext not in (".csv", ".json"):
+            raise UsageError(f"{args.summary}: --summary must end in .csv or .json")
+        _check_side_output(args.summary, "--summary", ext, args.inputs)
     options = rig_options(args)
     jobs, seen = [], {}
     for path in args.inputs:
