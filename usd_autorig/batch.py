@@ -98,6 +98,8 @@ def plan(args) -> list[Job]:
                             (args.preview_dir, "--preview-dir")):
         if directory is not None and not os.path.isdir(directory):
             raise UsageError(f"{directory}: {what} directory does not exist")
+        if directory is not None and not os.access(directory, os.W_OK):
+            raise UsageError(f"{directory}: {what} directory is not writable")
     if args.jobs < 1:
         raise UsageError(f"-j {args.jobs}: needs at least one worker")
     if args.summary is not None:
