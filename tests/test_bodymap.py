@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from usd_autorig import bodymap
+from usd_autorig.bodymap import seams
 from usd_autorig.errors import NotHumanoidError
 from usd_autorig.silhouette import SEAM_STEP, Silhouette, depth_seams
 
@@ -184,8 +185,8 @@ def test_a_slit_from_a_touch_on_the_side_opens_to_the_nearest_gap_beside_it():
     mask[:, 10:] = True
     rows, cols = np.arange(10, 30), np.full(20, 11)
     opened, closed = mask.copy(), mask.copy()
-    bodymap._cut(opened, (rows, cols), sideways=True)
-    bodymap._cut(closed, (rows, cols), sideways=False)
+    seams._cut(opened, (rows, cols), sideways=True)
+    seams._cut(closed, (rows, cols), sideways=False)
     assert not opened[10, 10] and not opened[10, 11]  # the wall between slit and outside is cut
     assert closed[10, 10] and not closed[10, 11]
     assert opened[9, 11] and closed[9, 11]  # nothing below the slit's lower end is cut
