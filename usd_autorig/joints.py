@@ -5,10 +5,14 @@ Everything here is in the normalised frame (x left, y up, z forward, feet on y =
 - Arms: the march starts inside the arm just outside the armpit, goes out to the hand tip and back
   in to the armpit's cross-section; the first barycenter is the shoulder joint (Arm), and elbow and
   wrist split the chain by the template's bone-length ratios (the paper's method).
-- Legs: horizontal fans from just under the crotch down to the sole; the hip joint (UpLeg) sits at
-  crotch height, the ankle where the slices start to reach forward into the foot (the instep), the
-  knee halfway between hip and ankle (thigh and shank are of equal length: Drillis & Contini
-  0.245 H and 0.246 H).
+- Legs: horizontal fans from just under the crotch down to the sole; the ankle where the slices
+  start to reach forward into the foot (the instep), the knee halfway between hip and ankle (thigh
+  and shank are of equal length: Drillis & Contini 0.245 H and 0.246 H).  The hip joint (UpLeg):
+  on a body of realistic proportions (legs near half the height) at the femoral head, above the
+  crotch by the share of the leg a real body has there (``template.HIP_JOINT`` over
+  ``template.CROTCH``), and the Hips root at the pelvis centre above them; on a stylised body
+  (short legs) where the leg meets the torso (the crotch, or where the legs meet under a skirt),
+  the Hips root between the hip joints.  See ``_realism``.
 - Torso, neck and head (the paper leaves them open): Hips between the hip joints; the neck is the
   narrowest stretch of the silhouette between the shoulders and the head top, its bottom the Neck
   joint (base of the neck) and its top the Head joint (base of the skull); Spine, Spine1 and Spine2
@@ -55,6 +59,7 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap) -> Placement:
     landmarks: dict[str, np.ndarray] = {}
     notes: list[str] = []
     ratios_arm = template.ArmRatios()
+    crotch_heights = []
 
     for side in SIDES:
         prefix = "Left" if side == "left" else "Right"
@@ -78,7 +83,8 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap) -> Placement:
         if crotch_y > bmap.crotch[1]:
             notes.append(f"{side} leg goes on {crotch_y - bmap.crotch[1]:.3f} above the silhouette's crotch "
                          "(a skirt or a coat hides it): hip placed where it meets the other leg")
-        hip, knee, ankle, toe, toe_end = _leg_joints(leg, crotch_y)
+        crotch_heights.append(crotch_y)
+        hip, knee, ankle, toe, toe_end = _leg_joints(leg, crotch_y, _femoral_head(crotch_y))
         joints[f"{prefix}UpLeg"] = hip
         joints[f"{prefix}Leg"] = knee
         joints[f"{prefix}Foot"] = ankle
@@ -91,6 +97,9 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap) -> Placement:
     # the leg chains are each inside a thigh.  Measured over the shared characters, the thighs'
     # depth is as near the artists' hips as the pelvis ray or nearer on every one.
     hips = 0.5 * (joints["LeftUpLeg"] + joints["RightUpLeg"])
+    # On a realistic body the root is the pelvis centre, above the femoral heads.
+    crotch_y = float(np.mean(crotch_heights))
+    hips[1] += _realism(crotch_y) * (template.PELVIS_CENTRE - template.HIP_JOINT) / template.CROTCH * crotch_y
     joints["Hips"] = hips
 
     neck_y, head_y, neck_x, head_x = _neck_band(sil, bmap)
@@ -381,11 +390,33 @@ def _run_center(sil, x, y) -> float:
     return float(sil.x0 + 0.5 * (a + b - 1) * sil.spacing)
 
 
-def _leg_joints(leg: Chain, crotch_y: float):
+# The crotch height (fraction of height) over which a body goes from stylised to realistic: a real
+# adult's crotch is at 0.45-0.49 of the height, a chibi's, a cartoon's or a robot's at 0.15-0.36 (where its legs meet).
+_STYLISED_CROTCH = 0.36
+_REALISTIC_CROTCH = 0.42
+
+
+def _realism(crotch_y: float) -> float:
+    """0 for a body of stylised proportions (short legs), 1 for a realistic one, linear between."""
+    return float(np.clip((crotch_y - _STYLISED_CROTCH) / (_REALISTIC_CROTCH - _STYLISED_CROTCH), 0.0, 1.0))
+
+
+def _femoral_head(crotch_y: float) -> float:
+    """Height of the hip joint over a crotch at ``crotch_y``.
+
+    On a realistic body the femoral head sits above the crotch (Drillis & Contini: 0.530 H against a
+    crotch at 0.48 H), where the humanoid standards put the upper-leg joint; on a stylised body,
+    whose legs are blocks or tubes, the leg turns where it meets the torso: at the crotch.
+    """
+    return crotch_y * (1.0 + _realism(crotch_y) * (template.HIP_JOINT / template.CROTCH - 1.0))
+
+
+def _leg_joints(leg: Chain, crotch_y: float, hip_y: float | None = None):
     pts = leg.points
     sole = float(pts[-1, 1])
     top = pts[0]
-    hip = np.array([top[0], crotch_y, top[2]])
+    hip_y = crotch_y if hip_y is None else hip_y
+    hip = np.array([top[0], hip_y, top[2]])
     span = crotch_y - sole
     depth = np.array([s.extent[2] for s in leg.slices])
     y = pts[:, 1]
@@ -411,7 +442,10 @@ def _leg_joints(leg: Chain, crotch_y: float):
         ankle_y = sole + (template.ANKLE_HEIGHT / 0.53) * span
     ankle_y = float(np.clip(ankle_y, sole + 0.03 * span, sole + 0.3 * span))
     ankle = _chain_at_height(pts, ankle_y)
-    knee = _chain_at_height(pts, crotch_y - template.LegRatios().knee * (crotch_y - ankle_y))
+    # Thigh and shank measured from the hip joint, as the table measures them (measured: from the
+    # femoral head the Quaternius humans' knees come 1-2 % of height nearer the artist's, CesiumMan's
+    # and CryptovoxelsAvatar's 1.3-2.5 % further; all 4.11 -> 4.09 %).
+    knee = _chain_at_height(pts, hip_y - template.LegRatios().knee * (hip_y - ankle_y))
     sole_slice = leg.slices[-1]
     z_front, z_back = sole_slice.polygon[:, 2].max(), sole_slice.polygon[:, 2].min()
     toe_y = sole + 0.3 * (ankle_y - sole)

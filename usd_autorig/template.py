@@ -92,6 +92,13 @@ THIGH = 0.245
 SHANK = 0.246
 ANKLE_HEIGHT = 0.039
 FOOT_LENGTH = 0.152
+# The hip joint (the femoral head) stands at thigh + shank + ankle height = 0.530 H; the crotch of a
+# real body 0.48 H (the femoral head about 5 % of height above it, as the humanoid standards put
+# the upper-leg joint); the pelvis centre, where Mixamo, VRM, UE5 and Unity Humanoid root the
+# skeleton, 0.045 H above the femoral heads (halfway up to the iliac crests).
+HIP_JOINT = THIGH + SHANK + ANKLE_HEIGHT
+CROTCH = 0.48
+PELVIS_CENTRE = HIP_JOINT + 0.045
 
 
 @dataclass(frozen=True)
