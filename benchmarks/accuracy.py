@@ -1,6 +1,6 @@
 """Joint-placement accuracy against the artists' joints of the shared ground-truth characters.
 
-    python benchmarks/accuracy.py [--assets DIR] [--json OUT] [--variants [--degrees D ...]] [--runs N]
+    python benchmarks/accuracy.py [--assets DIR] [--json OUT] [--variants [--degrees D ...]] [--runs N] [--turn DEG]
 
 Rigs every character in the folder (default ``<repo>/../shared/assets``) in-process and prints, per
 character: each core joint's error, the character's mean, its worst joint, whether the detected
@@ -12,7 +12,9 @@ Error of a joint = distance(our joint for the role, the artist's joint for the r
 character's height x 100, over ``template.CORE_ROLES`` the character has (joints.json ``semantic``)
 and does not exclude (``exclude``).  ``--variants`` adds the lowered-arm variants of the T-pose
 characters (``benchmarks.variants``), summarised apart; ``--degrees`` lowers them by other angles
-(a robustness probe beyond the issue's 45 and 70).
+(a robustness probe beyond the issue's 45 and 70).  ``--turn DEG`` turns every character DEG
+degrees about up before rigging (no ``--forward``): a facing that follows the file's convention
+instead of the geometry shows as "fwd NO".
 
 A hidden ``--predictor {rig,gt,bbox}`` swaps the rigger for a stand-in: ``gt`` answers the artist's
 joints (error 0), ``bbox`` places every joint at fixed fractions of the mesh's bounding box in the
@@ -22,6 +24,7 @@ character's frame (given the artist's forward), the floor any method has to beat
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import statistics
@@ -110,17 +113,45 @@ class Prediction:
     forward_given: bool = False  # the predictor was handed the artist's forward (not a detection)
 
 
-def predict_rig(asset: common.Asset, joints: dict) -> tuple[Prediction, float]:
+def predict_rig(asset: common.Asset, joints: dict, turn: float = 0.0) -> tuple[Prediction, float]:
+    """The rigger's joints; ``turn`` degrees about up turns the character away from its file's
+    convention first (in the session layer: the file is untouched), and the joints and forward
+    found are turned back, to be scored against the artist's."""
     from usd_autorig.pipeline import rig
     from usd_autorig.read import open_stage
 
     stage = open_stage(str(asset.usda))
+    back = _turn_stage(stage, joints, turn) if turn else None
     start = time.perf_counter()
     result = rig(stage)
     elapsed = time.perf_counter() - start
     frame = getattr(result, "frame", None)
     forward = None if frame is None else np.asarray(frame.forward, dtype=np.float64)
-    return Prediction(predicted_roles(result), forward), elapsed
+    roles = predicted_roles(result)
+    if back is not None:
+        roles = {role: tuple(float(c) for c in np.asarray(p) @ back) for role, p in roles.items()}
+        forward = None if forward is None else forward @ back
+    return Prediction(roles, forward), elapsed
+
+
+def _turn_stage(stage, joints: dict, degrees: float) -> np.ndarray:
+    """Turn every root prim by ``degrees`` about the world up axis (a rotate op outermost, in the
+    session layer); returns the 3x3 matrix turning world points back (row vectors: p @ back)."""
+    from pxr import Gf, Usd, UsdGeom
+
+    up = common.up_vector(joints)
+    turn = Gf.Matrix4d().SetRotate(Gf.Rotation(Gf.Vec3d(*up), degrees))
+    with Usd.EditContext(stage, stage.GetSessionLayer()):
+        for prim in stage.GetPseudoRoot().GetChildren():
+            xformable = UsdGeom.Xformable(prim)
+            if not xformable:
+                raise ValueError(f"{prim.GetPath()}: not xformable, cannot be turned")
+            order = xformable.GetOrderedXformOps()
+            op = xformable.AddTransformOp(opSuffix="benchmarkTurn")
+            op.Set(turn)
+            xformable.SetXformOpOrder([op] + list(order), xformable.GetResetXformStack())
+    rot = np.array([[turn[i][j] for j in range(3)] for i in range(3)])
+    return rot.T  # rotations: the inverse is the transpose
 
 
 def predict_gt(asset: common.Asset, joints: dict) -> tuple[Prediction, float]:
@@ -275,8 +306,13 @@ def print_table(rows: list[dict], summaries: dict[str, dict], out=None) -> None:
         print(f"{r['status'].upper()} {r['name']}: {r['error']}", file=out)
 
 
-def run(assets: list[common.Asset], predictor: str = "rig", runs: int = 1) -> tuple[list[dict], dict[str, dict]]:
+def run(assets: list[common.Asset], predictor: str = "rig", runs: int = 1,
+        turn: float = 0.0) -> tuple[list[dict], dict[str, dict]]:
     fn = PREDICTORS[predictor]
+    if turn:
+        if predictor != "rig":
+            raise ValueError("--turn probes the rigger only")
+        fn = functools.partial(predict_rig, turn=turn)
     rows = [evaluate(a, fn, runs) for a in sorted(assets, key=lambda a: a.name)]
     groups: dict[str, list[dict]] = {}
     for r in rows:
@@ -295,6 +331,8 @@ def main(argv=None) -> int:
     ap.add_argument("--degrees", type=float, nargs="+", default=None, metavar="D",
                     help="with --variants: lower the arms by these angles instead (a probe beyond the issue's 45 and 70)")
     ap.add_argument("--runs", type=int, default=1, help="rig each character N times; time = the median")
+    ap.add_argument("--turn", type=float, default=0.0, metavar="DEG",
+                    help="turn every character DEG degrees about up first (a facing probe: no --forward is given)")
     ap.add_argument("--predictor", choices=sorted(PREDICTORS), default="rig", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.runs < 1:
@@ -311,14 +349,18 @@ def main(argv=None) -> int:
     elif args.degrees:
         ap.error("--degrees needs --variants")
 
-    rows, summaries = run(assets, args.predictor, args.runs)
-    print(f"predictor {args.predictor}, {len(rows)} characters from {directory}, runs {args.runs}")
+    if args.turn and args.predictor != "rig":
+        ap.error("--turn probes the rigger only")
+    rows, summaries = run(assets, args.predictor, args.runs, args.turn)
+    turned = f", turned {args.turn:g} degrees about up" if args.turn else ""
+    print(f"predictor {args.predictor}, {len(rows)} characters from {directory}, runs {args.runs}{turned}")
     print_table(rows, summaries)
     if args.json:
         payload = {
             "predictor": args.predictor,
             "assets": str(directory),
             "runs": args.runs,
+            "turn_deg": args.turn,
             "core_roles": list(template.CORE_ROLES),
             "forward_agrees_deg": FORWARD_AGREES_DEG,
             "characters": rows,
