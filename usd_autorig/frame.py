@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import facing
 from .errors import InputError, UsageError
 
 AXES = {
@@ -23,12 +24,15 @@ AXES = {
 # (Y-up) face +Z, Blender characters (Z-up) face -Y.
 CONVENTIONAL_FORWARD = {"Y": AXES["+Z"], "Z": AXES["-Y"]}
 
-# Bands of height (fractions) where the feet and the shins are sampled to read the facing.
-_FOOT_BAND = (0.0, 0.04)
-_SHIN_BAND = (0.04, 0.12)
 # Below this asymmetry of the feet (fraction of height) they are no evidence: symmetric stumps and
 # boots measure under 1 %, real feet 2 to 10 % (measured on the shared characters).
 _WEAK_FEET = 0.015
+# Face parts this far ahead of the head's middle (fraction of height) say which side is the front
+# (eyes and brows measure 3 to 25 %).
+_WEAK_FACE = 0.01
+# A front dip under the head this much deeper than the back's (fraction of height) says which
+# side is the front (measured: 2.6 to 6.2 % on the shared characters with stump feet).
+_WEAK_THROAT = 0.015
 
 
 @dataclass(frozen=True)
@@ -120,17 +124,8 @@ def detect_frame(
         side_world = side[0] * e1 + side[1] * e2
         fwd = np.cross(side_world, up_vec)
         fwd /= np.linalg.norm(fwd)
-        score = _feet_forward_offset(centroids, areas, heights, low, height, fwd, up_vec) / height
-        convention = CONVENTIONAL_FORWARD.get(up_axis.upper())
-        if abs(score) >= _WEAK_FEET:
-            fwd = fwd if score > 0 else -fwd
-            source = f"detected from the feet ({score * 100:+.1f}% of height)"
-        elif convention is not None and abs(fwd @ convention) > 0.5:
-            fwd = fwd if fwd @ convention > 0 else -fwd
-            source = "file convention (feet inconclusive)"
-        else:
-            fwd = fwd if score >= 0 else -fwd
-            source = "feet (weak evidence)"
+        fwd, source = _facing(vertices, faces, centroids, areas, heights, low, height, fwd, up_vec,
+                              CONVENTIONAL_FORWARD.get(up_axis.upper()))
     left = np.cross(up_vec, fwd)
     left /= np.linalg.norm(left)
     origin = center + low * up_vec
@@ -139,21 +134,30 @@ def detect_frame(
                  up_source=up_source)
 
 
-def _feet_forward_offset(centroids, areas, heights, low, height, fwd, up) -> float:
-    """How much further the feet reach ahead of the shins than behind them (world units)."""
-    t = (heights - low) / height
-    foot = (t >= _FOOT_BAND[0]) & (t <= _FOOT_BAND[1])
-    if foot.sum() < 3:
-        return 0.0
-    lateral = centroids @ np.cross(up, fwd)
-    lo, hi = np.percentile(lateral[foot], [5, 95])
-    # Only shins straight above the feet: hands hanging at shin height must not move the reference.
-    shin = (t > _SHIN_BAND[0]) & (t < _SHIN_BAND[1]) & (lateral > lo) & (lateral < hi)
-    if shin.sum() < 3:
-        return 0.0
-    along = centroids @ fwd
-    foot_along = along[foot] - np.average(along[shin], weights=areas[shin])
-    return float(np.percentile(foot_along, 98) + np.percentile(foot_along, 2))
+def _facing(vertices, faces, centroids, areas, heights, low, height, fwd, up, convention):
+    """The sign of ``fwd`` from the first cue that speaks (feet, face parts, throat), else the
+    file's convention; and a line that says which decided and whether the others agree."""
+    cues = [
+        ("feet", facing.feet(centroids, areas, heights, low, height, fwd, up), _WEAK_FEET),
+        ("face parts", facing.face_parts(vertices, faces, low, height, fwd, up)[0], _WEAK_FACE),
+        ("throat", facing.throat(vertices, faces, low, height, fwd, up), _WEAK_THROAT),
+    ]
+    speaking = [(name, value) for name, value, weak in cues if abs(value) >= weak]
+    if speaking:
+        name, value = speaking[0]
+        sign = 1.0 if value > 0 else -1.0
+        plural = {"feet": True, "face parts": True}
+        others = [f"{other} {'agree' if (v > 0) == (value > 0) else 'disagree'}{'' if plural.get(other) else 's'}"
+                  for other, v in speaking[1:]]
+        spoken = {other for other, _ in speaking}
+        silent = [other for other, _, _ in cues if other not in spoken]
+        detail = "; ".join(others + ([", ".join(silent) + " inconclusive"] if silent else []))
+        source = f"detected from the {name} ({value * 100:+.1f}% of height)" + (f"; {detail}" if detail else "")
+        return sign * fwd, source
+    if convention is not None and abs(fwd @ convention) > 0.5:
+        return (fwd if fwd @ convention > 0 else -fwd), "file convention (feet, face parts and throat inconclusive)"
+    score = cues[0][1]
+    return (fwd if score >= 0 else -fwd), "feet (weak evidence)"
 
 
 def _surface_samples(vertices, faces):

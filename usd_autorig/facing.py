@@ -1,0 +1,170 @@
+"""Which way the character faces: cues read from the surface along a candidate forward axis.
+
+Each cue returns a signed measure (fraction of height): positive says the character faces along
+``fwd``, negative against it, near zero says nothing.  ``frame.detect_frame`` takes the feet
+first (toes reach further ahead of the shins than heels behind them), then the face's separate
+parts (eyes, brows, a nose, a mouth modelled apart lie on the front of the head), then the throat
+(under the head the front of the profile dips in under a chin or a jaw and out again over a chest;
+the back of the head runs down into the neck and the back with a shallower nape), and says in
+``Frame.forward_source`` which cue decided and whether the others agree.
+
+Measured on the shared characters with their artist's forward (``benchmarks/accuracy.py
+--turn``): the feet are right wherever they are not symmetric stumps; the face parts are right on
+every character that has them apart and near the midline (11 of 20: chibis' eyes, Quaternius'
+eyes and brows), two robots' symmetric bolts front and back say nothing; the throat is right on
+14 of 20, and wrong on chibis whose hair hangs down the back of the head (the hair is deeper than
+the chin), so it comes last.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.csgraph import connected_components
+
+# Bands of height (fractions) where the feet and the shins are sampled to read the facing.
+_FOOT_BAND = (0.0, 0.04)
+_SHIN_BAND = (0.04, 0.12)
+
+# A part of the face: a separate piece of surface this small (fraction of height, its extent)...
+_FACE_PART = 0.12
+# ... above this height (a chibi's eyes sit at 0.6 of the height, an adult's at 0.93) ...
+_FACE_LOW = 0.55
+# ... and this near the body's middle sideways (a chibi's eyes 0.1 of the height apart from it).
+_FACE_WIDE = 0.12
+# Of the face parts' area, this share must lie on one side of the head's middle for them to say
+# which side is the front (bolts or rivets front and back say nothing).
+_FACE_ONE_SIDE = 0.8
+
+# Surface samples for the throat's profile: enough for a profile a hundredth of the height fine.
+_SAMPLES = 20000
+# The head's profile is read this near the middle sideways (fraction of height): arms held out or
+# hanging beside the body stay out of it.
+_CORE_WIDE = 0.08
+_PROFILE_ROWS = np.linspace(0.3, 1.0, 71)
+# The head's deepest row lies above this height; the neck within this much below it, the chest
+# within this much below the neck.
+_HEAD_LOW = 0.65
+_NECK_SPAN = 0.3
+_CHEST_SPAN = 0.25
+
+
+def feet(centroids, areas, heights, low, height, fwd, up) -> float:
+    """How much further the feet reach ahead of the shins than behind them."""
+    t = (heights - low) / height
+    foot = (t >= _FOOT_BAND[0]) & (t <= _FOOT_BAND[1])
+    if foot.sum() < 3:
+        return 0.0
+    lateral = centroids @ np.cross(up, fwd)
+    lo, hi = np.percentile(lateral[foot], [5, 95])
+    # Only shins straight above the feet: hands hanging at shin height must not move the reference.
+    shin = (t > _SHIN_BAND[0]) & (t < _SHIN_BAND[1]) & (lateral > lo) & (lateral < hi)
+    if shin.sum() < 3:
+        return 0.0
+    along = centroids @ fwd
+    foot_along = along[foot] - np.average(along[shin], weights=areas[shin])
+    return float(np.percentile(foot_along, 98) + np.percentile(foot_along, 2)) / height
+
+
+def face_parts(vertices, faces, low, height, fwd, up) -> tuple[float, int]:
+    """Where the face's separate parts lie ahead of the head's middle: their area-weighted mean
+    offset along ``fwd`` (0 where they lie on both sides), and how many there are.
+
+    A part is a connected piece of surface (vertices at one place joined, as exporters split them
+    along UV seams) small against the body, high up and near the middle sideways: eyes, brows, a
+    nose.  The head's middle at a part's height is the middle of the body's depth there.
+    """
+    tri = vertices[faces]
+    centroids = tri.mean(axis=1)
+    areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    key = np.round(vertices / (1e-4 * height)).astype(np.int64)
+    _, merged = np.unique(key, axis=0, return_inverse=True)
+    merged = merged.ravel()[faces]
+    n = int(merged.max()) + 1
+    edges = sparse.coo_matrix((np.ones(3 * len(faces)), (merged.ravel(), np.roll(merged, 1, axis=1).ravel())), shape=(n, n))
+    count, label = connected_components(edges, directed=False)
+    if count < 2:
+        return 0.0, 0
+    part = label[merged[:, 0]]
+    t = (centroids @ up - low) / height
+    side = np.cross(up, fwd)
+    lateral = (centroids @ side - np.average(centroids @ side, weights=areas + 1e-30)) / height
+    along = centroids @ fwd / height
+    order = np.argsort(part, kind="stable")
+    bounds = np.flatnonzero(np.diff(np.r_[-1, part[order], count]))
+    offsets, weights = [], []
+    for a, b in zip(bounds[:-1], bounds[1:]):  # the connected parts, a few dozen at most
+        idx = order[a:b]
+        extent = np.linalg.norm(centroids[idx].max(axis=0) - centroids[idx].min(axis=0)) / height
+        w = areas[idx].sum()
+        if extent > _FACE_PART or w <= 0 or t[idx].mean() < _FACE_LOW:
+            continue
+        if abs(np.average(lateral[idx], weights=areas[idx])) > _FACE_WIDE:
+            continue
+        band = (np.abs(t - t[idx].mean()) < 0.03) & (np.abs(lateral) < 0.15) & (part != part[idx[0]])
+        if band.sum() < 3:
+            continue
+        middle = 0.5 * (along[band].max() + along[band].min())
+        offsets.append(np.average(along[idx], weights=areas[idx]) - middle)
+        weights.append(w)
+    if not offsets:
+        return 0.0, 0
+    offsets, weights = np.array(offsets), np.array(weights)
+    ahead = weights[offsets > 0].sum() / weights.sum()
+    if max(ahead, 1.0 - ahead) < _FACE_ONE_SIDE:
+        return 0.0, len(offsets)
+    return float(np.average(offsets, weights=weights)), len(offsets)
+
+
+def throat(vertices, faces, low, height, fwd, up) -> float:
+    """How much deeper the front of the profile dips in under the head than the back does.
+
+    The profile: per row of height, the front-most and back-most surface (percentiles of samples
+    spread over the surface by area, within ``_CORE_WIDE`` of the middle sideways).  The head is
+    the deepest row high up, the neck the shallowest row below it, the chest the deepest below
+    that; a side's dip is how far its profile at the neck lies behind the lesser of its reach at
+    the head (the chin, the back of the skull) and at the chest (the breast, the shoulder blades).
+    """
+    tri = vertices[faces]
+    areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    if areas.sum() <= 0:
+        return 0.0
+    rng = np.random.default_rng(0)  # the same samples for the same mesh: the rig is repeatable
+    pick = rng.choice(len(faces), _SAMPLES, p=areas / areas.sum())
+    u, v = rng.random(_SAMPLES), rng.random(_SAMPLES)
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    t3 = tri[pick]
+    points = t3[:, 0] + u[:, None] * (t3[:, 1] - t3[:, 0]) + v[:, None] * (t3[:, 2] - t3[:, 0])
+    t = (points @ up - low) / height
+    side = np.cross(up, fwd)
+    lateral = (points @ side - np.median(points @ side)) / height
+    along = points @ fwd / height
+    core = np.abs(lateral) < _CORE_WIDE
+    rows = np.digitize(t[core], _PROFILE_ROWS) - 1
+    n = len(_PROFILE_ROWS) - 1
+    keep = (rows >= 0) & (rows < n)
+    rows, along = rows[keep], along[core][keep]
+    order = np.argsort(rows, kind="stable")
+    groups = np.split(along[order], np.flatnonzero(np.diff(rows[order])) + 1)
+    front, back = np.full(n, np.nan), np.full(n, np.nan)
+    for r, values in zip(np.unique(rows), groups):  # rows of the profile, seventy
+        if len(values) > 5:
+            front[r], back[r] = np.percentile(values, [99, 1])
+    depth = front - back
+    mid = 0.5 * (_PROFILE_ROWS[:-1] + _PROFILE_ROWS[1:])
+    head_rows = np.flatnonzero((mid > _HEAD_LOW) & np.isfinite(depth))
+    if len(head_rows) == 0:
+        return 0.0
+    head = head_rows[np.argmax(depth[head_rows])]
+    neck_rows = np.flatnonzero((mid < mid[head]) & (mid > mid[head] - _NECK_SPAN) & np.isfinite(depth))
+    if len(neck_rows) == 0:
+        return 0.0
+    neck = neck_rows[np.argmin(depth[neck_rows])]
+    chest_rows = np.flatnonzero((mid < mid[neck]) & (mid > mid[neck] - _CHEST_SPAN) & np.isfinite(depth))
+    if len(chest_rows) == 0:
+        return 0.0
+    above = slice(neck, n)
+    front_dip = min(np.nanmax(front[above]), np.nanmax(front[chest_rows])) - front[neck]
+    back_dip = min(np.nanmax(-back[above]), np.nanmax(-back[chest_rows])) + back[neck]
+    return float(front_dip - back_dip)
