@@ -8,12 +8,11 @@ parts (eyes, brows, a nose, a mouth modelled apart lie on the front of the head)
 the back of the head runs down into the neck and the back with a shallower nape), and says in
 ``Frame.forward_source`` which cue decided and whether the others agree.
 
-Measured on the shared characters with their artist's forward (``benchmarks/accuracy.py
---turn``): the feet are right wherever they are not symmetric stumps; the face parts are right on
-every character that has them apart and near the midline (11 of 20: chibis' eyes, Quaternius'
-eyes and brows), two robots' symmetric bolts front and back say nothing; the throat is right on
-14 of 20, and wrong on chibis whose hair hangs down the back of the head (the hair is deeper than
-the chin), so it comes last.
+Measured on the shared characters (their own facing): the feet decide 17 of 20; the face parts
+speak on 9 (chibis' eyes, the Quaternius faces) and agree with the feet wherever both speak, two
+robots' bolts front and back say nothing; the throat speaks on 11 and is wrong on 2 (chibis whose
+hair hangs down the back of the head is deeper than the chin), so it comes last.  It decides
+Quaternius_Alien and _Skeleton, the face parts _Goblin.
 """
 
 from __future__ import annotations
