@@ -85,13 +85,17 @@ def _free_arm(sil: Silhouette, walk: _Walk, evidence: np.ndarray, tiers, side: s
     sign = SIGN[side]
     # Seams bridged behind a part in front of them are tried last: for an arm against the body
     # from the shoulder down, and only where no seam in plain view frees it.
-    rounds = [(starts, False) for starts in tiers] + ([(starts, True) for starts in tiers] if hanging else [])
-    for starts, bridged in rounds:  # four at most
+    # The slit of an arm hanging against the body opens downward only (to the floor or the notch
+    # under the hand): opened sideways from the arm's outer side it may cut across the arm.  Only
+    # where nothing else frees it is a seam from where it meets the outline opened sideways (an arm
+    # hanging straight down flush with the leg's outer side leaves no notch under its hand).
+    rounds = [(starts, False, not hanging) for starts in tiers]
+    if hanging:
+        rounds += [(starts, True, False) for starts in tiers] + [(tiers[-1], False, True)]
+    for starts, bridged, sideways in rounds:  # five at most
         for seam in _seams(sil, evidence, starts, sign, crotch_y, walk.center_x, bridged):  # a few
             kept = sil.mask.copy()
-            # The slit of an arm hanging against the body opens downward only (to the floor or the
-            # notch under the hand): opened sideways from the arm's outer side it cuts across it.
-            _cut(sil.mask, seam, sideways=not hanging)
+            _cut(sil.mask, seam, sideways=sideways)
             try:
                 cut_walk = _walk(sil)
                 freed = _arm_at(sil, cut_walk.side_path[side], seam, sign)
