@@ -220,3 +220,42 @@ def test_an_armpit_over_a_rib_reaching_out_further_is_still_an_armpit():
     for side, sign in (("left", 1), ("right", -1)):
         assert bmap.armpit[side][1] == pytest.approx(0.50, abs=0.03)
         assert sign * bmap.hand[side][0] == pytest.approx(0.50, abs=0.02)
+
+
+def test_readings_offer_the_next_armpit_after_the_most_likely_one():
+    # A hat brim wider than the shoulders: its underside turns out of the side path like an arm.
+    sil = make_silhouette(
+        [
+            (-0.12, -0.02, 0.0, 0.30, 0.05), (0.02, 0.12, 0.0, 0.30, 0.05),  # legs
+            (-0.15, 0.15, 0.30, 0.60, 0.08),  # torso
+            (0.15, 0.50, 0.50, 0.58, 0.12), (-0.50, -0.15, 0.50, 0.58, 0.12),  # arms in a T
+            (-0.04, 0.04, 0.60, 0.63, 0.08), (-0.11, 0.11, 0.63, 0.92, 0.10),  # neck, head
+            (-0.45, 0.45, 0.80, 0.83, 0.10),  # the brim
+        ]
+    )
+    before = sil.mask.copy()
+    found = list(bodymap.readings(sil))
+    assert np.array_equal(sil.mask, before)  # each reading cuts its own copy
+    first = found[0][1]
+    for side in bodymap.SIDES:
+        assert abs(first.armpit[side][1] - 0.50) < 0.02
+    assert abs(first.hand["left"][0] - 0.50) < 0.02
+    # After it: the brim's underside taken for the arm, one side at a time.
+    brim = [b for _, b in found[1:] if any(b.armpit[s][1] > 0.78 for s in bodymap.SIDES)]
+    assert brim, [(b.armpit, b.hand) for _, b in found]
+    for b in brim:
+        assert sum(b.armpit[s][1] > 0.78 for s in bodymap.SIDES) == 1
+    assert len({id(cut.mask) for cut, _ in found}) == len(found)
+
+
+def test_readings_first_is_the_body_map_and_alternatives_are_only_made_when_asked():
+    sil = figure(0.14)
+    it = bodymap.readings(sil)
+    cut, first = next(it)
+    expected = bodymap.body_map(figure(0.14))
+    assert np.allclose(first.armpit["left"], expected.armpit["left"])
+    assert np.allclose(first.crotch, expected.crotch)
+    assert not np.array_equal(cut.mask, sil.mask)  # the seams were cut in the copy only
+    rest = list(it)  # alternatives may or may not exist; none is a repeat of the first
+    keys = {bodymap._key(b, sil.spacing) for _, b in [(cut, first)] + rest}
+    assert len(keys) == 1 + len(rest)

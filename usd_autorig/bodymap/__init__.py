@@ -23,11 +23,11 @@ import numpy as np
 
 from ..errors import NotHumanoidError
 from ..silhouette import Silhouette, depth_seams
-from .arms import _arm_end_only, _outline_arm
-from .seams import _free_arm, _touches
-from .walk import SIDES, SIGN, _walk, central_runs, outline
+from .arms import _arm_end_only, _outline_arms
+from .seams import _free_arms, _touches
+from .walk import SIDES, SIGN, NoReading, _walk, central_runs, outline
 
-__all__ = ["BodyMap", "SIDES", "SIGN", "body_map", "central_runs", "outline", "readings"]
+__all__ = ["BodyMap", "NoReading", "SIDES", "SIGN", "body_map", "central_runs", "outline", "readings"]
 
 
 @dataclass(frozen=True)
@@ -44,8 +44,7 @@ class BodyMap:
     notes: tuple[str, ...] = field(default=())
 
 
-
-def body_map(sil: Silhouette, where: str = "") -> BodyMap:
+def body_map(sil: Silhouette, where: str = "", choice: dict | None = None) -> BodyMap:
     """Walk the outline: crotch, then each leg down to its foot, then each side path up to the head.
 
     The walk starts from the crotch, not from the body's lateral extremes, so that it holds for
@@ -53,32 +52,30 @@ def body_map(sil: Silhouette, where: str = "") -> BodyMap:
     anything else.  Where an arm lies against the body, the seam between them is found in depth
     and cut into ``sil.mask`` (in place: the joints must see the arm apart from the torso), and the
     walk is made again (see the module's docstring).
+
+    ``choice`` picks another reading than the most likely: ``{"crotch": k}`` the k-th next lower
+    crotch, ``{"left": k}`` / ``{"right": k}`` the k-th next arm on that side (``_side_arms``'
+    order).  A choice the silhouette does not allow raises ``NoReading``.
     """
-    walk = _walk(sil)
+    choice = choice or {}
+    walk = _walk(sil, choice.get("crotch", 0))
     crotch_y = walk.path[walk.i_crotch][1]
     evidence = depth_seams(sil)
     arms, notes = {}, []
     for side in SIDES:
-        sign = SIGN[side]
-        arm, turns = _outline_arm(sil, walk.side_path[side], sign, crotch_y, walk.center_x)
-        if arm is not None:
-            arms[side] = arm
-            if not _arm_end_only(walk.side_path[side], arm, sign):
-                continue
-            # Only the end of an arm shows: does the arm go on above the armpit, against the body?
-            tiers = [[arm[0]]]
-        else:
-            # No arm shows at all: it lies against the body from the shoulder down, and its seam
-            # starts at a turn of the side path (the notch under a hand hanging free), else
-            # wherever a depth seam meets the outline (a hand that reaches the floor).
-            tiers = [turns, _touches(sil, walk.side_path[side], evidence)]
-        freed = _free_arm(sil, walk, evidence, tiers, side, crotch_y, hanging=arm is None)
-        if freed is not None:
-            (arms[side], walk), seam_start = freed[:2], freed[2]
-            notes.append(f"{side} arm cut free of the body along a depth seam from height "
-                         f"{seam_start[1]:.2f} up to the armpit at {arms[side][0][1]:.2f}")
-    for side in SIDES:
+        wanted = choice.get(side, 0)
+        for k, (arm, cut_walk, mask, note) in enumerate(_side_arms(sil, walk, evidence, side, crotch_y)):
+            if k == wanted:
+                arms[side] = arm
+                if mask is not None:
+                    sil.mask[...] = mask
+                    walk = cut_walk
+                if note:
+                    notes.append(note)
+                break
         if side not in arms:
+            if wanted:
+                raise NoReading(f"no arm on the character's {side} side other than the {wanted} found")
             raise NotHumanoidError(f"no armpit on the character's {side} side: the arm is not clear of the body, "
                                    "and no seam in depth parts it from the body")
     path = walk.path
@@ -96,14 +93,73 @@ def body_map(sil: Silhouette, where: str = "") -> BodyMap:
     )
 
 
+def _side_arms(sil: Silhouette, walk, evidence: np.ndarray, side: str, crotch_y: float):
+    """The arms one side allows, most likely first, lazily: each (armpit, tip), the walk and the
+    mask with its seam cut (None for an arm the outline shows), and a note.
+
+    Where the outline shows an arm whose upper part may lie against the body (``_arm_end_only``),
+    the seams that carry it on above the armpit come first, then the outline's armpits in order;
+    where it shows none, the seams from the side path's turns (the notch under a hand hanging
+    free), else from where a depth seam meets the outline (a hand that reaches the floor).
+    """
+    sign = SIGN[side]
+    outline_arms, turns = _outline_arms(sil, walk.side_path[side], sign, crotch_y, walk.center_x)
+    if outline_arms:
+        tiers = [[outline_arms[0][0]]] if _arm_end_only(walk.side_path[side], outline_arms[0], sign) else []
+    else:
+        tiers = [turns, _touches(sil, walk.side_path[side], evidence)]
+    if tiers:
+        for arm, cut_walk, start, mask in _free_arms(sil, walk, evidence, tiers, side, crotch_y,
+                                                     hanging=not outline_arms):
+            yield arm, cut_walk, mask, (f"{side} arm cut free of the body along a depth seam from height "
+                                        f"{start[1]:.2f} up to the armpit at {arm[0][1]:.2f}")
+    for k, arm in enumerate(outline_arms):
+        yield arm, walk, None, (f"{side} armpit: the outline's candidate {k + 1} up the side path" if k else None)
+
+
+# Readings tried at most (the most likely and this many alternatives less one): each costs a walk
+# of the outline and a few seam searches, a tenth of a second.
+_MAX_READINGS = 8
+
+
 def readings(sil: Silhouette, where: str = ""):
     """The body maps the silhouette allows, most likely first, each as ``(cut, body_map)``: ``cut``
     is a copy of ``sil`` with that reading's seams cut into its mask (the joints must see them).
 
     The skeleton checks take the first reading whose skeleton passes; a generator, so that the
     alternatives are only worked out when the first reading fails.  Raises the first reading's
-    error when the silhouette allows none.
+    error when the silhouette allows none.  After the first: on each side in turn the next arm
+    (another seam, the next armpit up the side path: under a hat brim, over a notch), then the
+    next lower crotch; each alternative changes one choice and keeps the others most likely.
     """
     cut = dataclasses.replace(sil, mask=sil.mask.copy())
-    yield cut, body_map(cut, where)
+    first = body_map(cut, where)
+    yield cut, first
+    seen = {_key(first, sil.spacing)}
+    choices = [{side: k} for k in range(1, _MAX_READINGS) for side in SIDES]
+    choices += [{"crotch": k} for k in (1, 2)]
+    given, dry = 1, set()
+    for choice in choices:  # a dozen at most, each worked out only when asked for
+        (what, k), = choice.items()
+        if what in dry or given >= _MAX_READINGS:
+            continue
+        cut = dataclasses.replace(sil, mask=sil.mask.copy())
+        try:
+            bmap = body_map(cut, where, choice)
+        except NoReading:
+            dry.add(what)  # no k-th: no (k+1)-th either
+            continue
+        except NotHumanoidError:
+            continue  # this choice leaves the other side or the legs without a reading
+        key = _key(bmap, sil.spacing)
+        if key in seen:
+            continue
+        seen.add(key)
+        given += 1
+        yield cut, bmap
 
+
+def _key(bmap: BodyMap, spacing: float) -> tuple:
+    """What tells two readings apart, to the pixel: the crotch, the armpits and the hands."""
+    points = [bmap.crotch] + [bmap.armpit[s] for s in SIDES] + [bmap.hand[s] for s in SIDES]
+    return tuple(np.rint(np.concatenate(points) / spacing).astype(int))

@@ -41,20 +41,20 @@ _WHOLE_ARM = 0.24
 _EDGES_DIVERGE = 35.0
 
 
-def _outline_arm(sil: Silhouette, side: np.ndarray, sign: float, crotch_y: float, center_x: float):
-    """The armpit and hand tip the outline shows, or None; and every turn out of the side path,
-    at any height (where the seam of an arm lying against the body may start).
+def _outline_arms(sil: Silhouette, side: np.ndarray, sign: float, crotch_y: float, center_x: float):
+    """Every armpit the outline shows with its hand tip, most likely first; and every turn out of
+    the side path, at any height (where the seam of an arm lying against the body may start).
 
-    The armpit is the first turn out of the side path that leads along a whole arm: a rib, a belt
-    buckle or a hip plate turns out too, but comes back within a few centimetres.  And it lies on
-    its own side of the body's middle: a gap between a chest and a pelvis built apart, open on one
-    side, leads the side path across the waist and out again along the gap's top.  Of those, the
-    first on the body's side is taken: at the far end of a notch (the gap between two ribs of a
-    skeleton) the side path just below reaches far further out (``_NOTCH_DEPTH``); only where
-    every one is in a notch (a skeleton's arm lowered over its ribcage) is the first taken.
+    An armpit is a turn out of the side path that leads along a whole arm: a rib, a belt buckle or
+    a hip plate turns out too, but comes back within a few centimetres.  And it lies on its own
+    side of the body's middle: a gap between a chest and a pelvis built apart, open on one side,
+    leads the side path across the waist and out again along the gap's top.  Most likely first:
+    those on the body's side in order up the side path; then those at the far end of a notch (the
+    gap between two ribs of a skeleton), where the side path just below reaches far further out
+    (``_NOTCH_DEPTH``), a skeleton's arm lowered over its ribcage.
     """
     turns = [point for _, point in _armpits(side, sign, -np.inf)]
-    in_notch = None
+    clear, in_notch = [], []
     for i_armpit, point in _armpits(side, sign, crotch_y):
         if sign * (point[0] - center_x) <= 0:
             continue
@@ -64,10 +64,10 @@ def _outline_arm(sil: Silhouette, side: np.ndarray, sign: float, crotch_y: float
         below = side[:i_armpit]
         below = below[(below[:, 1] >= point[1] - _NOTCH_BAND) & (below[:, 1] < point[1])]
         if len(below) and (sign * below[:, 0]).max() - sign * point[0] > _NOTCH_DEPTH:
-            in_notch = in_notch or (point, tip)
-            continue
-        return (point, tip), turns
-    return in_notch, turns
+            in_notch.append((point, tip))
+        else:
+            clear.append((point, tip))
+    return clear + in_notch, turns
 
 
 def _hand(sil: Silhouette, side: np.ndarray, i_armpit: int, sign: float) -> np.ndarray:

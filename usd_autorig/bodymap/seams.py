@@ -76,12 +76,10 @@ _OCCLUDER_BAND = 0.08
 _SEAM_INSET = 3
 
 
-def _free_arm(sil: Silhouette, walk: _Walk, evidence: np.ndarray, tiers, side: str, crotch_y: float, hanging: bool):
-    """Cut the first seam up from the starts (tier by tier) that frees an arm.
-
-    Returns ((armpit, tip), the walk of the cut silhouette, the seam's lower end) with the cut
-    left in ``sil.mask``; or None, the mask unchanged.
-    """
+def _free_arms(sil: Silhouette, walk: _Walk, evidence: np.ndarray, tiers, side: str, crotch_y: float, hanging: bool):
+    """Every seam up from the starts (tier by tier) that frees an arm, in the order tried: per
+    seam ((armpit, tip), the walk of the cut silhouette, the seam's lower end, the cut mask).
+    ``sil.mask`` is as it was between and after them."""
     sign = SIGN[side]
     # Seams bridged behind a part in front of them are tried last: for an arm against the body
     # from the shoulder down, and only where no seam in plain view frees it.
@@ -92,21 +90,25 @@ def _free_arm(sil: Silhouette, walk: _Walk, evidence: np.ndarray, tiers, side: s
     rounds = [(starts, False, not hanging) for starts in tiers]
     if hanging:
         rounds += [(starts, True, False) for starts in tiers] + [(tiers[-1], False, True)]
+    seen = set()
     for starts, bridged, sideways in rounds:  # five at most
         for seam in _seams(sil, evidence, starts, sign, crotch_y, walk.center_x, bridged):  # a few
             kept = sil.mask.copy()
             _cut(sil.mask, seam, sideways=sideways)
             try:
-                cut_walk = _walk(sil)
+                cut_walk = _walk(sil, walk.crotch_rank)
                 freed = _arm_at(sil, cut_walk.side_path[side], seam, sign)
             except NotHumanoidError:
                 freed = None
             if freed is not None and hanging and freed[1][1] > crotch_y + _HANG_REACH * (freed[0][1] - crotch_y):
                 freed = None  # an arm against the body from the shoulder down hangs to the hip
-            if freed is not None:
-                return freed, cut_walk, sil.xy(seam[0][0], seam[1][0])
+            mask = sil.mask.copy()
             sil.mask[...] = kept
-    return None
+            if freed is not None:
+                key = tuple(np.round(np.concatenate(freed) / sil.spacing).astype(int))
+                if key not in seen:  # the same arm freed by another seam is no other reading
+                    seen.add(key)
+                    yield freed, cut_walk, sil.xy(seam[0][0], seam[1][0]), mask
 
 
 def _touches(sil: Silhouette, side: np.ndarray, evidence: np.ndarray) -> list:

@@ -38,9 +38,14 @@ class _Walk:
     i_crotch: int
     i_foot: dict
     side_path: dict
+    crotch_rank: int = 0  # 0: the highest gap between the legs; 1, 2: the next lower ones
 
 
-def _walk(sil: Silhouette) -> _Walk:
+class NoReading(NotHumanoidError):
+    """The silhouette allows no reading with this choice (no further armpit, seam or crotch)."""
+
+
+def _walk(sil: Silhouette, crotch_rank: int = 0) -> _Walk:
     path = outline(sil)
     top_y = path[:, 1].max()
     # The head top: the middle of the outline's highest plateau.
@@ -50,7 +55,7 @@ def _walk(sil: Silhouette) -> _Walk:
     rows, cols = np.nonzero(sil.mask)
     center_x = float(np.median(sil.xy(rows, cols)[:, 0]))
 
-    i_crotch = _crotch(sil, path, center_x)
+    i_crotch = _crotch(sil, path, center_x, crotch_rank)
     crotch = path[i_crotch]
     # CCW from the head top runs down the character's right side first, so the outline after the
     # crotch goes down the inside of the left leg, and before it the inside of the right leg.
@@ -59,7 +64,7 @@ def _walk(sil: Silhouette) -> _Walk:
     if i_foot_l is None or i_foot_r is None:
         raise NotHumanoidError("the crotch arch does not come down to two feet")
     side_path = {"left": np.vstack([path[i_foot_l:], path[:1]]), "right": path[: i_foot_r + 1][::-1]}
-    return _Walk(path, center_x, i_crotch, {"left": i_foot_l, "right": i_foot_r}, side_path)
+    return _Walk(path, center_x, i_crotch, {"left": i_foot_l, "right": i_foot_r}, side_path, crotch_rank)
 
 
 
@@ -72,8 +77,11 @@ _MAX_CROTCH = 0.7
 _MIN_CROTCH = 0.02
 
 
-def _crotch(sil: Silhouette, path: np.ndarray, center_x: float) -> int:
-    """The highest outline point near the middle that has nothing under it: the top of the leg gap."""
+def _crotch(sil: Silhouette, path: np.ndarray, center_x: float, rank: int = 0) -> int:
+    """The highest outline point near the middle that has nothing under it: the top of the leg gap.
+
+    ``rank`` 1, 2, ...: the top of the next lower stretch of such outline (a lower crotch: where a
+    tunic's or a codpiece's underside was taken for the top of the gap)."""
     filled = sil.mask.any(axis=0)
     lowest = np.where(filled, np.argmax(sil.mask, axis=0), sil.shape[0])
     cols = np.clip(sil.col(path[:, 0]), 0, sil.shape[1] - 1)
@@ -92,6 +100,13 @@ def _crotch(sil: Silhouette, path: np.ndarray, center_x: float) -> int:
     candidates = np.flatnonzero(underside & between & (path[:, 1] < _MAX_CROTCH))
     if len(candidates) == 0:
         raise NotHumanoidError("no gap between the legs under the body")
+    if rank:
+        # Stretches of underside along the outline, highest first.
+        runs = np.split(candidates, np.flatnonzero(np.diff(candidates) > 1) + 1)
+        runs.sort(key=lambda run: -path[run, 1].max())
+        if rank >= len(runs):
+            raise NoReading(f"no gap between the legs lower than the {rank} found")
+        candidates = runs[rank]
     i = int(candidates[np.argmax(path[candidates, 1])])
     climbed = _climb(path, i, 2 * sil.spacing)
     # Up a narrow notch, not up the outside of the body: a crotch stays in the lower body.
