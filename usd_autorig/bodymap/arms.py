@@ -20,8 +20,11 @@ _NOTCH_DEPTH = 0.05
 # A side path "climbs" while its heading is steeper than this (sine of ~20 degrees); the armpit is
 # where it stops climbing.
 _CLIMB = 0.35
-# The armpit must sit this far above the crotch (a hem or a belt lower down is not an armpit).
-_ARMPIT_ABOVE_CROTCH = 0.05
+# The armpit must sit this far above the crotch (a hem or a belt lower down is not an armpit; nor
+# does it lead along a whole arm, which is checked too).  A chibi's torso is short: KenneyMini_male-a's
+# armpit lies 0.047 above its crotch, under the 0.05 this was, and its arm was taken from the
+# forearm's underside, 0.11 further out.
+_ARMPIT_ABOVE_CROTCH = 0.03
 
 # From the armpit to the hand tip, at least (fraction of height; a chibi's arm measures 0.2).
 _MIN_ARM_REACH = 0.12
