@@ -36,12 +36,10 @@ _ARM_CONE = 40.0
 # ... and the straight way from the armpit to it runs at least this much through the silhouette
 # (an elbow bent by the cone's angle keeps ~70 % of it inside a forearm as wide as a tenth of it).
 _THROUGH_ARM = 0.6
-
+# The outline shows a whole arm when armpit and hand tip are this far apart (fraction of height: a
 # chibi's whole arm, shoulder to finger tip, is 0.2 to 0.25, an adult's 0.44); closer, it may show
 # only the end of an arm whose upper part lies against the body.
 _WHOLE_ARM = 0.24
-# Degrees by which a limb's two edges may diverge: more, and it is no whole limb.
-_EDGES_DIVERGE = 35.0
 
 
 def _outline_arms(sil: Silhouette, side: np.ndarray, sign: float, crotch_y: float, center_x: float):
@@ -144,31 +142,17 @@ def _armpits(side: np.ndarray, sign: float, crotch_y: float):
         yield k, side[k]
 
 
-# How the seam between an arm and the body may run up from its lower end: per row of pixels, this
-# many columns toward the body's middle (2: an arm 27 degrees below horizontal; -1: a forearm tilted
-# 45 degrees out), changing by at most one column from row to row (the seam is a smooth curve).
-# Going up an arm that hangs from the shoulder, its inner edge comes nearer the body's middle; a
-# seam that turns out again runs over the top of the shoulder or round the head: a step out costs
-
 def _arm_end_only(side: np.ndarray, arm, sign: float) -> bool:
     """Whether the outline's arm may be only the end of an arm whose upper part lies against the
-    body: it is short (``_WHOLE_ARM``), and its two edges diverge (``_EDGES_DIVERGE``).
+    body: it is shorter than a whole arm (``_WHOLE_ARM``).  The seams then decide: one that carries
+    a whole arm on above the armpit frees it; where none does, the outline's arm stands.
 
-    A whole limb's underside (armpit -> tip) and top run nearly parallel, its width changing
-    slowly; the end of an arm sticking out below a contact has an underside as steep as the
-    contact's bottom allows and a top as steep as the arm.
+    Not chosen: telling an arm's end from a whole arm by its two edges diverging (the end of an arm
+    sticking out below a contact has an underside as steep as the contact's bottom allows): the
+    shared characters' whole arms diverge by 6 to 29 degrees (a chibi's big hand and shoulder), an
+    arm's end by 27 to 57, and where they overlap the seams tell them apart anyway.
     """
     armpit, tip = arm
-    reach = np.linalg.norm(tip - armpit)
-    if reach >= _WHOLE_ARM:
-        return False
-    i_tip = int(np.argmin(np.linalg.norm(side - tip, axis=1)))
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(side[i_tip:], axis=0), axis=1))])
-    top = side[i_tip + min(int(np.searchsorted(arc, 0.75 * reach)), len(arc) - 1)]
-
-    def below_horizontal(v):  # degrees, for a direction out toward the hand
-        return np.degrees(np.arctan2(-v[1], sign * v[0]))
-
-    return below_horizontal(tip - top) - below_horizontal(tip - armpit) > _EDGES_DIVERGE
+    return bool(np.linalg.norm(tip - armpit) < _WHOLE_ARM)
 
 

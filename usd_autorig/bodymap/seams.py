@@ -12,7 +12,7 @@ walks it again:
 * Where: a seam is only looked for from where an arm's seam must begin.  On a side with no armpit:
   at the side path's turns (the notch under a hand hanging free), else wherever a depth seam meets
   the outline (a hand reaching the floor beside the foot).  On a side whose outline arm is only the
-  end of an arm (``_arm_end_only``: short, its two edges diverging): at that armpit.  Faces, belts,
+  end of an arm (``_arm_end_only``: shorter than a whole arm): at that armpit.  Faces, belts,
   coats and armour make depth seams too; they are never followed from anywhere else.
 * How (``_arm_seams``): one dynamic programme over the rows per side: the smooth curve up from a
   start, inside the silhouette and on its own side of the body, coming nearer the body's middle and
