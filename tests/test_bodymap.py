@@ -240,11 +240,9 @@ def test_readings_offer_the_next_armpit_after_the_most_likely_one():
     for side in bodymap.SIDES:
         assert abs(first.armpit[side][1] - 0.50) < 0.02
     assert abs(first.hand["left"][0] - 0.50) < 0.02
-    # After it: the brim's underside taken for the arm, one side at a time.
-    brim = [b for _, b in found[1:] if any(b.armpit[s][1] > 0.78 for s in bodymap.SIDES)]
-    assert brim, [(b.armpit, b.hand) for _, b in found]
-    for b in brim:
-        assert sum(b.armpit[s][1] > 0.78 for s in bodymap.SIDES) == 1
+    # After it: the brim's underside taken for the arm, on one side, on the other, on both.
+    on_brim = [sum(b.armpit[s][1] > 0.78 for s in bodymap.SIDES) for _, b in found]
+    assert on_brim[0] == 0 and on_brim[1:4] == [1, 1, 2], [(b.armpit, b.hand) for _, b in found]
     assert len({id(cut.mask) for cut, _ in found}) == len(found)
 
 
@@ -259,3 +257,19 @@ def test_readings_first_is_the_body_map_and_alternatives_are_only_made_when_aske
     rest = list(it)  # alternatives may or may not exist; none is a repeat of the first
     keys = {bodymap._key(b, sil.spacing) for _, b in [(cut, first)] + rest}
     assert len(keys) == 1 + len(rest)
+
+
+def test_readings_offer_arms_hanging_under_a_brim_the_outline_took_for_arms():
+    boxes = [
+        (-0.12, -0.02, 0.0, 0.30, 0.05), (0.02, 0.12, 0.0, 0.30, 0.05),  # legs
+        (-0.15, 0.15, 0.30, 0.60, 0.08),  # torso
+        (-0.04, 0.04, 0.60, 0.63, 0.08), (-0.11, 0.11, 0.63, 0.95, 0.10),  # neck, head
+        (0.15, 0.21, 0.20, 0.58, 0.14), (-0.21, -0.15, 0.20, 0.58, 0.14),  # arms against the torso
+        (-0.45, 0.45, 0.80, 0.83, 0.10),  # a brim far wider than the shoulders
+    ]
+    found = list(bodymap.readings(make_silhouette(boxes)))
+    hanging = [b for _, b in found if all(abs(b.armpit[s][1] - 0.58) < 0.03 for s in bodymap.SIDES)]
+    assert hanging, [b.armpit for _, b in found]
+    for b in hanging:
+        for side in bodymap.SIDES:
+            assert b.hand[side][1] < 0.25  # the hands at the arms' lower ends

@@ -115,6 +115,13 @@ def _side_arms(sil: Silhouette, walk, evidence: np.ndarray, side: str, crotch_y:
                                         f"{start[1]:.2f} up to the armpit at {arm[0][1]:.2f}")
     for k, arm in enumerate(outline_arms):
         yield arm, walk, None, (f"{side} armpit: the outline's candidate {k + 1} up the side path" if k else None)
+    if outline_arms:
+        # Less likely: what the outline shows is no arm (a hat brim wider than the shoulders, a
+        # cape's hem) and the arm hangs against the body below it, parted by a seam.
+        for arm, cut_walk, start, mask in _free_arms(sil, walk, evidence, [turns, _touches(sil, walk.side_path[side], evidence)],
+                                                     side, crotch_y, hanging=True):
+            yield arm, cut_walk, mask, (f"{side} arm taken hanging against the body below what the outline shows, "
+                                        f"cut free along a depth seam from height {start[1]:.2f} up to {arm[0][1]:.2f}")
 
 
 # Readings tried at most (the most likely and this many alternatives less one): each costs a walk
@@ -128,26 +135,28 @@ def readings(sil: Silhouette, where: str = ""):
 
     The skeleton checks take the first reading whose skeleton passes; a generator, so that the
     alternatives are only worked out when the first reading fails.  Raises the first reading's
-    error when the silhouette allows none.  After the first: on each side in turn the next arm
-    (another seam, the next armpit up the side path: under a hat brim, over a notch), then the
-    next lower crotch; each alternative changes one choice and keeps the others most likely.
+    error when the silhouette allows none.  After the first: the next arm on one side, on the
+    other, on both (another seam; the next armpit up the side path, over a notch or under a hat
+    brim; an arm hanging against the body below what the outline took for one), then the next
+    lower crotch; each keeps the other choices most likely.
     """
     cut = dataclasses.replace(sil, mask=sil.mask.copy())
     first = body_map(cut, where)
     yield cut, first
     seen = {_key(first, sil.spacing)}
-    choices = [{side: k} for k in range(1, _MAX_READINGS) for side in SIDES]
+    # One side at a time, then both alike (a symmetric costume misleads both sides alike).
+    choices = [c for k in range(1, _MAX_READINGS) for c in ({"left": k}, {"right": k}, {"left": k, "right": k})]
     choices += [{"crotch": k} for k in (1, 2)]
     given, dry = 1, set()
-    for choice in choices:  # a dozen at most, each worked out only when asked for
-        (what, k), = choice.items()
-        if what in dry or given >= _MAX_READINGS:
+    for choice in choices:  # a few dozen at most, each worked out only when asked for
+        if dry & set(choice) or given >= _MAX_READINGS:
             continue
         cut = dataclasses.replace(sil, mask=sil.mask.copy())
         try:
             bmap = body_map(cut, where, choice)
         except NoReading:
-            dry.add(what)  # no k-th: no (k+1)-th either
+            if len(choice) == 1:
+                dry.update(choice)  # no k-th: no (k+1)-th either
             continue
         except NotHumanoidError:
             continue  # this choice leaves the other side or the legs without a reading
