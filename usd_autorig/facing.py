@@ -10,7 +10,7 @@ the back of the head runs down into the neck and the back with a shallower nape)
 
 Measured on the shared characters (their own facing): the feet decide 17 of 20; the face parts
 speak on 9 (chibis' eyes, the Quaternius faces) and agree with the feet wherever both speak, two
-robots' bolts front and back say nothing; the throat speaks on 11 and is wrong on 2 (chibis whose
+robots' bolts front and back say nothing; the throat speaks on 12 and is wrong on 2 (chibis whose
 hair hangs down the back of the head is deeper than the chin), so it comes last.  It decides
 Quaternius_Alien and _Skeleton, the face parts _Goblin.
 """
@@ -144,12 +144,15 @@ def throat(vertices, faces, low, height, fwd, up) -> float:
     n = len(_PROFILE_ROWS) - 1
     keep = (rows >= 0) & (rows < n)
     rows, along = rows[keep], along[core][keep]
-    order = np.argsort(rows, kind="stable")
-    groups = np.split(along[order], np.flatnonzero(np.diff(rows[order])) + 1)
+    # Per row, the 1st and 99th percentile of the samples (nearest rank): one sort for all rows.
+    order = np.lexsort((along, rows))
+    rows, along = rows[order], along[order]
+    count = np.bincount(rows, minlength=n)
+    first = np.concatenate([[0], np.cumsum(count)[:-1]])
+    filled = count > 5
     front, back = np.full(n, np.nan), np.full(n, np.nan)
-    for r, values in zip(np.unique(rows), groups):  # rows of the profile, seventy
-        if len(values) > 5:
-            front[r], back[r] = np.percentile(values, [99, 1])
+    front[filled] = along[first[filled] + np.floor(0.99 * (count[filled] - 1)).astype(int)]
+    back[filled] = along[first[filled] + np.ceil(0.01 * (count[filled] - 1)).astype(int)]
     depth = front - back
     mid = 0.5 * (_PROFILE_ROWS[:-1] + _PROFILE_ROWS[1:])
     head_rows = np.flatnonzero((mid > _HEAD_LOW) & np.isfinite(depth))
