@@ -273,3 +273,19 @@ def test_readings_offer_arms_hanging_under_a_brim_the_outline_took_for_arms():
     for b in hanging:
         for side in bodymap.SIDES:
             assert b.hand[side][1] < 0.25  # the hands at the arms' lower ends
+
+
+@pytest.mark.parametrize("name", ["KenneyMini_male-a", "KayKit_Knight"])
+def test_arms_hanging_straight_down_flush_with_the_legs_are_cut_free(shared_assets, name):
+    """Arms lowered 80 degrees (hands at the hips, no notch under the hand): the seam from where it
+    meets the outline is opened sideways, and the rig is near the artist's."""
+    from benchmarks import accuracy, common, variants
+    from usd_autorig.pipeline import RigOptions, rig
+    from usd_autorig.read import open_stage
+
+    asset = next(a for a in common.find_assets(shared_assets) if a.name == name)
+    variant = variants.cached_variant(asset, 80.0)
+    result = rig(open_stage(str(variant.usda)), RigOptions(weights=False))
+    assert any("cut free" in note for note in result.diagnostics["body_map"])
+    score = accuracy.score_character(variant.joints(), accuracy.predicted_roles(result))
+    assert not score["missing"] and score["mean"] <= 10.0, score["errors"]
