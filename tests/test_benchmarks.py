@@ -306,3 +306,17 @@ def test_holes_benchmark_runs_and_reports(shared_dir, tmp_path, capsys):
     assert set(data) == {"scattered 0.005, seed 0", "round 5 x 0.03, seed 0"}
     assert all(len(rows) == 20 for rows in data.values())
     assert "rigged 20/20" in capsys.readouterr().out  # the scattered pinholes rig every character
+
+
+@pytest.mark.parametrize("turn", [90, 180])
+def test_issue_9_shared_characters_turned_about_up_face_the_right_way(shared_dir, tmp_path, turn):
+    """Turned away from their file's convention (no --forward), every shared character is rigged
+    facing the right way, and its joints (turned back) are where they were."""
+    out = tmp_path / "turned.json"
+    assert accuracy.main(["--turn", str(turn), "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    summary = data["summary"]["characters"]
+    assert data["turn_deg"] == turn
+    assert summary["failed"] == 0, summary["failed_names"]
+    assert summary["forward_agreed"] == summary["forward_checked"] == 20
+    assert summary["mean"] <= 4.0
