@@ -12,7 +12,7 @@ Everything here is in the normalised frame (x left, y up, z forward, feet on y =
   crotch by the share of the leg a real body has there (``template.HIP_JOINT`` over
   ``template.CROTCH``), and the Hips root at the pelvis centre above them; on a stylised body
   (short legs) where the leg meets the torso (the crotch, or where the legs meet under a skirt),
-  the Hips root between the hip joints.  See ``_realism``.
+  the Hips root between the hip joints.  See ``template.realism``.
 - Torso, neck and head (the paper leaves them open): Hips between the hip joints; the neck is the
   narrowest stretch of the silhouette between the shoulders and the head top, its bottom the Neck
   joint (base of the neck) and its top the Head joint (base of the skull); Spine, Spine1 and Spine2
@@ -99,7 +99,7 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap) -> Placement:
     hips = 0.5 * (joints["LeftUpLeg"] + joints["RightUpLeg"])
     # On a realistic body the root is the pelvis centre, above the femoral heads.
     crotch_y = float(np.mean(crotch_heights))
-    hips[1] += _realism(crotch_y) * (template.PELVIS_CENTRE - template.HIP_JOINT) / template.CROTCH * crotch_y
+    hips[1] += template.realism(crotch_y) * (template.PELVIS_CENTRE - template.HIP_JOINT) / template.CROTCH * crotch_y
     joints["Hips"] = hips
 
     neck_y, head_y, neck_x, head_x = _neck_band(sil, bmap)
@@ -390,17 +390,6 @@ def _run_center(sil, x, y) -> float:
     return float(sil.x0 + 0.5 * (a + b - 1) * sil.spacing)
 
 
-# The crotch height (fraction of height) over which a body goes from stylised to realistic: a real
-# adult's crotch is at 0.45-0.49 of the height, a chibi's, a cartoon's or a robot's at 0.15-0.36 (where its legs meet).
-_STYLISED_CROTCH = 0.36
-_REALISTIC_CROTCH = 0.42
-
-
-def _realism(crotch_y: float) -> float:
-    """0 for a body of stylised proportions (short legs), 1 for a realistic one, linear between."""
-    return float(np.clip((crotch_y - _STYLISED_CROTCH) / (_REALISTIC_CROTCH - _STYLISED_CROTCH), 0.0, 1.0))
-
-
 def _femoral_head(crotch_y: float) -> float:
     """Height of the hip joint over a crotch at ``crotch_y``.
 
@@ -408,7 +397,7 @@ def _femoral_head(crotch_y: float) -> float:
     crotch at 0.48 H), where the humanoid standards put the upper-leg joint; on a stylised body,
     whose legs are blocks or tubes, the leg turns where it meets the torso: at the crotch.
     """
-    return crotch_y * (1.0 + _realism(crotch_y) * (template.HIP_JOINT / template.CROTCH - 1.0))
+    return crotch_y * (1.0 + template.realism(crotch_y) * (template.HIP_JOINT / template.CROTCH - 1.0))
 
 
 def _leg_joints(leg: Chain, crotch_y: float, hip_y: float | None = None):

@@ -99,6 +99,18 @@ FOOT_LENGTH = 0.152
 HIP_JOINT = THIGH + SHANK + ANKLE_HEIGHT
 CROTCH = 0.48
 PELVIS_CENTRE = HIP_JOINT + 0.045
+# Shoulder to finger tip.
+ARM = UPPER_ARM + FOREARM + HAND
+# The crotch height (fraction of height) over which a body goes from stylised to realistic
+# proportions: a real adult's crotch is at 0.45-0.49 of the height; a chibi's, a cartoon's or a
+# robot's at 0.15-0.36 (where its legs meet).
+STYLISED_CROTCH = 0.36
+REALISTIC_CROTCH = 0.42
+
+
+def realism(crotch_y: float) -> float:
+    """0 for a body of stylised proportions (short legs), 1 for a realistic one, linear between."""
+    return min(max((crotch_y - STYLISED_CROTCH) / (REALISTIC_CROTCH - STYLISED_CROTCH), 0.0), 1.0)
 
 
 @dataclass(frozen=True)

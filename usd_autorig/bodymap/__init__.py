@@ -105,7 +105,7 @@ def _side_arms(sil: Silhouette, walk, evidence: np.ndarray, side: str, crotch_y:
     sign = SIGN[side]
     outline_arms, turns = _outline_arms(sil, walk.side_path[side], sign, crotch_y, walk.center_x)
     if outline_arms:
-        tiers = [[outline_arms[0][0]]] if _arm_end_only(walk.side_path[side], outline_arms[0], sign) else []
+        tiers = [[outline_arms[0][0]]] if _arm_end_only(walk.side_path[side], outline_arms[0], sign, crotch_y) else []
     else:
         tiers = [turns, _touches(sil, walk.side_path[side], evidence)]
     if tiers:

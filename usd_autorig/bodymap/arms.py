@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import template
 from ..silhouette import Silhouette
 
 # a hem jog, shorter than a forearm.
@@ -40,6 +41,9 @@ _THROUGH_ARM = 0.6
 # chibi's whole arm, shoulder to finger tip, is 0.2 to 0.25, an adult's 0.44); closer, it may show
 # only the end of an arm whose upper part lies against the body.
 _WHOLE_ARM = 0.24
+# ... on a body of realistic proportions, nine tenths of Drillis & Contini's 0.44 (the armpit lies
+# a little out from the shoulder): an arm lowered 80 degrees shows 0.26-0.36 below its contact.
+_WHOLE_ARM_REALISTIC = 0.9 * template.ARM
 
 
 def _outline_arms(sil: Silhouette, side: np.ndarray, sign: float, crotch_y: float, center_x: float):
@@ -142,10 +146,12 @@ def _armpits(side: np.ndarray, sign: float, crotch_y: float):
         yield k, side[k]
 
 
-def _arm_end_only(side: np.ndarray, arm, sign: float) -> bool:
+def _arm_end_only(side: np.ndarray, arm, sign: float, crotch_y: float) -> bool:
     """Whether the outline's arm may be only the end of an arm whose upper part lies against the
-    body: it is shorter than a whole arm (``_WHOLE_ARM``).  The seams then decide: one that carries
-    a whole arm on above the armpit frees it; where none does, the outline's arm stands.
+    body: it is shorter than a whole arm (``_WHOLE_ARM`` on a stylised body, ``_WHOLE_ARM_REALISTIC``
+    on a realistic one, linear between: ``template.realism`` of the crotch height).  The seams then
+    decide: one that carries a whole arm on above the armpit frees it; where none does, the
+    outline's arm stands.
 
     Not chosen: telling an arm's end from a whole arm by its two edges diverging (the end of an arm
     sticking out below a contact has an underside as steep as the contact's bottom allows): the
@@ -153,6 +159,7 @@ def _arm_end_only(side: np.ndarray, arm, sign: float) -> bool:
     arm's end by 27 to 57, and where they overlap the seams tell them apart anyway.
     """
     armpit, tip = arm
-    return bool(np.linalg.norm(tip - armpit) < _WHOLE_ARM)
+    whole = _WHOLE_ARM + template.realism(crotch_y) * (_WHOLE_ARM_REALISTIC - _WHOLE_ARM)
+    return bool(np.linalg.norm(tip - armpit) < whole)
 
 
