@@ -289,3 +289,26 @@ def test_arms_hanging_straight_down_flush_with_the_legs_are_cut_free(shared_asse
     assert any("cut free" in note for note in result.diagnostics["body_map"])
     score = accuracy.score_character(variant.joints(), accuracy.predicted_roles(result))
     assert not score["missing"] and score["mean"] <= 10.0, score["errors"]
+
+
+def test_readings_carry_a_stylised_arm_on_above_its_armpit_as_an_alternative(shared_assets, monkeypatch):
+    """Quaternius_Goblin with its arms lowered 80 degrees: the outline shows the arms from the elbow
+    (armpits at 0.56 of height); a later reading carries them on along the depth seams to the
+    shoulders (0.65-0.7), the artist's upper-arm joints at 0.69."""
+    from benchmarks import common, variants
+    from usd_autorig import pipeline
+    from usd_autorig.read import open_stage
+
+    asset = next(a for a in common.find_assets(shared_assets) if a.name == "Quaternius_Goblin")
+    seen, readings = {}, bodymap.readings
+
+    def keep(sil, where=""):
+        seen["sil"] = sil
+        return readings(sil, where)
+
+    monkeypatch.setattr(pipeline.bodymap, "readings", keep)
+    pipeline.rig(open_stage(str(variants.cached_variant(asset, 80.0).usda)), pipeline.RigOptions(weights=False))
+    monkeypatch.undo()
+    found = [b for _, b in bodymap.readings(seen["sil"])]
+    assert all(found[0].armpit[s][1] < 0.6 for s in bodymap.SIDES)
+    assert any(all(0.62 < b.armpit[s][1] < 0.72 for s in bodymap.SIDES) for b in found[1:])

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import NotHumanoidError
 from ..silhouette import Silhouette, depth_seams
-from .arms import _arm_end_only, _outline_arms
+from .arms import _WHOLE_ARM_REALISTIC, _arm_end_only, _outline_arms
 from .seams import _free_arms, _touches
 from .walk import SIDES, SIGN, NoReading, _walk, central_runs, outline
 
@@ -115,6 +115,13 @@ def _side_arms(sil: Silhouette, walk, evidence: np.ndarray, side: str, crotch_y:
                                         f"{start[1]:.2f} up to the armpit at {arm[0][1]:.2f}")
     for k, arm in enumerate(outline_arms):
         yield arm, walk, None, (f"{side} armpit: the outline's candidate {k + 1} up the side path" if k else None)
+    if outline_arms and not tiers and np.linalg.norm(outline_arms[0][1] - outline_arms[0][0]) < _WHOLE_ARM_REALISTIC:
+        # Less likely: an arm shorter than a realistic body's, on a body of stylised proportions,
+        # that goes on above its armpit against the body all the same (a goblin's long arms).
+        for arm, cut_walk, start, mask in _free_arms(sil, walk, evidence, [[outline_arms[0][0]]], side, crotch_y,
+                                                     hanging=False):
+            yield arm, cut_walk, mask, (f"{side} arm carried on above the outline's armpit along a depth seam "
+                                        f"from height {start[1]:.2f} up to {arm[0][1]:.2f}")
     if outline_arms:
         # Less likely: what the outline shows is no arm (a hat brim wider than the shoulders, a
         # cape's hem) and the arm hangs against the body below it, parted by a seam.
