@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from usd_autorig import bodymap
+from usd_autorig.bodymap import seams
 from usd_autorig.errors import NotHumanoidError
 from usd_autorig.silhouette import SEAM_STEP, Silhouette, depth_seams
 
@@ -184,8 +185,8 @@ def test_a_slit_from_a_touch_on_the_side_opens_to_the_nearest_gap_beside_it():
     mask[:, 10:] = True
     rows, cols = np.arange(10, 30), np.full(20, 11)
     opened, closed = mask.copy(), mask.copy()
-    bodymap._cut(opened, (rows, cols), sideways=True)
-    bodymap._cut(closed, (rows, cols), sideways=False)
+    seams._cut(opened, (rows, cols), sideways=True)
+    seams._cut(closed, (rows, cols), sideways=False)
     assert not opened[10, 10] and not opened[10, 11]  # the wall between slit and outside is cut
     assert closed[10, 10] and not closed[10, 11]
     assert opened[9, 11] and closed[9, 11]  # nothing below the slit's lower end is cut
@@ -219,3 +220,95 @@ def test_an_armpit_over_a_rib_reaching_out_further_is_still_an_armpit():
     for side, sign in (("left", 1), ("right", -1)):
         assert bmap.armpit[side][1] == pytest.approx(0.50, abs=0.03)
         assert sign * bmap.hand[side][0] == pytest.approx(0.50, abs=0.02)
+
+
+def test_readings_offer_the_next_armpit_after_the_most_likely_one():
+    # A hat brim wider than the shoulders: its underside turns out of the side path like an arm.
+    sil = make_silhouette(
+        [
+            (-0.12, -0.02, 0.0, 0.30, 0.05), (0.02, 0.12, 0.0, 0.30, 0.05),  # legs
+            (-0.15, 0.15, 0.30, 0.60, 0.08),  # torso
+            (0.15, 0.50, 0.50, 0.58, 0.12), (-0.50, -0.15, 0.50, 0.58, 0.12),  # arms in a T
+            (-0.04, 0.04, 0.60, 0.63, 0.08), (-0.11, 0.11, 0.63, 0.92, 0.10),  # neck, head
+            (-0.45, 0.45, 0.80, 0.83, 0.10),  # the brim
+        ]
+    )
+    before = sil.mask.copy()
+    found = list(bodymap.readings(sil))
+    assert np.array_equal(sil.mask, before)  # each reading cuts its own copy
+    first = found[0][1]
+    for side in bodymap.SIDES:
+        assert abs(first.armpit[side][1] - 0.50) < 0.02
+    assert abs(first.hand["left"][0] - 0.50) < 0.02
+    # After it: the brim's underside taken for the arm, on one side, on the other, on both.
+    on_brim = [sum(b.armpit[s][1] > 0.78 for s in bodymap.SIDES) for _, b in found]
+    assert on_brim[0] == 0 and on_brim[1:4] == [1, 1, 2], [(b.armpit, b.hand) for _, b in found]
+    assert len({id(cut.mask) for cut, _ in found}) == len(found)
+
+
+def test_readings_first_is_the_body_map_and_alternatives_are_only_made_when_asked():
+    sil = figure(0.14)
+    it = bodymap.readings(sil)
+    cut, first = next(it)
+    expected = bodymap.body_map(figure(0.14))
+    assert np.allclose(first.armpit["left"], expected.armpit["left"])
+    assert np.allclose(first.crotch, expected.crotch)
+    assert not np.array_equal(cut.mask, sil.mask)  # the seams were cut in the copy only
+    rest = list(it)  # alternatives may or may not exist; none is a repeat of the first
+    keys = {bodymap._key(b, sil.spacing) for _, b in [(cut, first)] + rest}
+    assert len(keys) == 1 + len(rest)
+
+
+def test_readings_offer_arms_hanging_under_a_brim_the_outline_took_for_arms():
+    boxes = [
+        (-0.12, -0.02, 0.0, 0.30, 0.05), (0.02, 0.12, 0.0, 0.30, 0.05),  # legs
+        (-0.15, 0.15, 0.30, 0.60, 0.08),  # torso
+        (-0.04, 0.04, 0.60, 0.63, 0.08), (-0.11, 0.11, 0.63, 0.95, 0.10),  # neck, head
+        (0.15, 0.21, 0.20, 0.58, 0.14), (-0.21, -0.15, 0.20, 0.58, 0.14),  # arms against the torso
+        (-0.45, 0.45, 0.80, 0.83, 0.10),  # a brim far wider than the shoulders
+    ]
+    found = list(bodymap.readings(make_silhouette(boxes)))
+    hanging = [b for _, b in found if all(abs(b.armpit[s][1] - 0.58) < 0.03 for s in bodymap.SIDES)]
+    assert hanging, [b.armpit for _, b in found]
+    for b in hanging:
+        for side in bodymap.SIDES:
+            assert b.hand[side][1] < 0.25  # the hands at the arms' lower ends
+
+
+@pytest.mark.parametrize("name", ["KenneyMini_male-a", "KayKit_Knight"])
+def test_arms_hanging_straight_down_flush_with_the_legs_are_cut_free(shared_assets, name):
+    """Arms lowered 80 degrees (hands at the hips, no notch under the hand): the seam from where it
+    meets the outline is opened sideways, and the rig is near the artist's."""
+    from benchmarks import accuracy, common, variants
+    from usd_autorig.pipeline import RigOptions, rig
+    from usd_autorig.read import open_stage
+
+    asset = next(a for a in common.find_assets(shared_assets) if a.name == name)
+    variant = variants.cached_variant(asset, 80.0)
+    result = rig(open_stage(str(variant.usda)), RigOptions(weights=False))
+    assert any("cut free" in note for note in result.diagnostics["body_map"])
+    score = accuracy.score_character(variant.joints(), accuracy.predicted_roles(result))
+    assert not score["missing"] and score["mean"] <= 10.0, score["errors"]
+
+
+def test_readings_carry_a_stylised_arm_on_above_its_armpit_as_an_alternative(shared_assets, monkeypatch):
+    """Quaternius_Goblin with its arms lowered 80 degrees: the outline shows the arms from the elbow
+    (armpits at 0.56 of height); a later reading carries them on along the depth seams to the
+    shoulders (0.65-0.7), the artist's upper-arm joints at 0.69."""
+    from benchmarks import common, variants
+    from usd_autorig import pipeline
+    from usd_autorig.read import open_stage
+
+    asset = next(a for a in common.find_assets(shared_assets) if a.name == "Quaternius_Goblin")
+    seen, readings = {}, bodymap.readings
+
+    def keep(sil, where=""):
+        seen["sil"] = sil
+        return readings(sil, where)
+
+    monkeypatch.setattr(pipeline.bodymap, "readings", keep)
+    pipeline.rig(open_stage(str(variants.cached_variant(asset, 80.0).usda)), pipeline.RigOptions(weights=False))
+    monkeypatch.undo()
+    found = [b for _, b in bodymap.readings(seen["sil"])]
+    assert all(found[0].armpit[s][1] < 0.6 for s in bodymap.SIDES)
+    assert any(all(0.62 < b.armpit[s][1] < 0.72 for s in bodymap.SIDES) for b in found[1:])
