@@ -35,10 +35,12 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
-from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
 from .raycast import RayScene
+from .weights_contact import contact_pairs, make_rigid
+from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
+from .weights_voxel import compute_voxel_weights
 
 # Points closer than this are one vertex for the solve (UV and normal seams split vertices; the heat
 # must still flow across them).
@@ -73,17 +75,14 @@ LAYER_VISIBLE_FRACTION = 0.1
 CANDIDATE_BONES = 4
 # Floor on d: a vertex on a bone would otherwise get an infinite H.
 MIN_BONE_DISTANCE = 1e-4
-# Cotangents are clamped to [0, COT_MAX]: negative ones (obtuse angles) would break the M-matrix
-# property (weights could go negative or above 1), huge ones (slivers) ruin the conditioning.
-COT_MAX = 1e3
 # Triangles with less area than this (after welding) are degenerate and left out of the Laplacian.
 MIN_TRIANGLE_AREA = 1e-14
+# Template joints that are clavicles (_clavicle_owner).
+CLAVICLES = ("LeftShoulder", "RightShoulder")
 # A weight below this fraction of its row is dropped before renormalising.
 MIN_WEIGHT = 1e-3
 # Vertices per chunk of the vertex-to-bone distance computation (bounds memory at ~1M vertices).
 _CHUNK = 1 << 15
-# Components with at least this many vertices are factorised alone, the rest together.
-_BATCH_VERTICES = 5000
 
 
 @dataclass(frozen=True)
@@ -110,13 +109,20 @@ def bone_segments(positions, parents, names=None):
 
 
 def compute_weights(vertices, faces, positions, parents, names=None, scene: RayScene | None = None,
-                    max_influences: int = 4) -> SkinWeights:
+                    max_influences: int = 4, laplacian: str = "cotan", contacts: bool = False,
+                    rigid: bool = True, clavicle: bool = True) -> SkinWeights:
     """Bone-heat skin weights (Baran & Popovic 2007) for every vertex, top ``max_influences`` joints.
 
     ``vertices`` are all bound points (N, 3) and ``faces`` (M, 3) their triangles, in the normalised
     frame; ``scene`` is the shaping geometry used for the visibility test (None: every bone visible).
     Duplicate points are welded for the solve; points in no (non-degenerate) triangle take the
     nearest bone they see (else the nearest) directly.  Every row sums to 1.
+
+    ``laplacian``: "cotan" (clamped cotangents) or "robust" (Sharp & Crane 2020).  ``clavicle``: a
+    template clavicle heats only the top of the shoulder (_clavicle_owner).  ``rigid``: small shells
+    that one bone mostly moves move with it alone (weights_contact.make_rigid).  ``contacts``: points
+    of a shell lying on a larger one take its weights (off by default: benchmarks/weights.py measured
+    the seam gap 37 -> 7.7 % of height but agreement 88.3 -> 86.8 %, deformation 0.555 -> 0.629 %).
     """
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
@@ -170,19 +176,49 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     shared = use & (seg_dist <= ref[:, None] * SHARED_FACTOR + 1e-12)
     rows = np.broadcast_to(np.arange(len(points))[:, None], shared.shape)[shared]
     share = 1.0 / shared.sum(axis=1)
+    target = _clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names if clavicle else None)
     p = sp.csr_matrix(
-        (share[rows], (rows, owner_col[seg[shared]])), shape=(len(points), len(owners))
+        (share[rows], (rows, target[shared])), shape=(len(points), len(owners))
     )  # duplicates (two bones of one owner) are summed
     heat = c / np.maximum(ref, MIN_BONE_DISTANCE) ** 2
 
     w = p.toarray()
     if len(tri):
-        w[active] = _solve_heat(points, tri, active, label, heat, p)
+        coupling = None
+        if contacts:
+            point, corners, bary = contact_pairs(points, tri, label)
+            if len(point):
+                coupling = (point, corners, bary)
+        w[active] = _solve_heat(points, tri, active, label, heat, p, coupling, laplacian)
+        if rigid:
+            make_rigid(points, tri, label, w)
 
     cols, weights = _top_influences(w, p, max_influences)
     # Padding slots (weight 0) point at joint 0 rather than at whatever joint was dropped there.
     indices = np.where(weights > 0, owners[cols], 0).astype(np.int32)
     return SkinWeights(indices[weld], weights[weld])
+
+
+def _clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names):
+    """(n, k) owner column heating each point through each candidate bone.  A clavicle (a template
+    ``*Shoulder`` joint) heats only the points above its bone, the top of the shoulder where artists
+    paint it; the chest and armpit below it are its parent's (the chest bone's)."""
+    target = owner_col[seg]
+    if names is None:
+        return target
+    parents = np.asarray(parents)
+    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    col = {j: c for c, j in enumerate(owners)}
+    for b in np.flatnonzero([leaf[o] in CLAVICLES and parents[o] in col for o in owner]):
+        hit = seg == b
+        if not hit.any():
+            continue
+        rows = np.nonzero(hit)[0]
+        axis = ends[b] - starts[b]
+        t = np.clip((points[rows] - starts[b]) @ axis / max(axis @ axis, 1e-300), 0.0, 1.0)
+        below = points[rows, 1] < starts[b, 1] + t * axis[1]
+        target[rows[below], np.nonzero(hit)[1][below]] = col[parents[owner[b]]]
+    return target
 
 
 def _weld(vertices):
@@ -299,54 +335,6 @@ def _nearest_bones(points, normals, starts, ends, scene, scene_normals):
     return seg, dist, sight
 
 
-def _solve_heat(points, tri, active, label, heat, p):
-    """Solve (K + M H) W = M H P on the active vertices; returns W (active vertices, owners).
-
-    Components do not interact, so the system is solved per batch of components (each large one
-    alone, the small ones together) and only for the owners that heat some vertex of the batch: a leg
-    is solved for its four owners, not for all of them, which divides the triangular solves' cost.
-    """
-    idx = np.flatnonzero(active)
-    local = np.full(len(points), -1, dtype=np.int64)
-    local[idx] = np.arange(len(idx))
-    t = local[tri]
-    corner = points[idx][t]  # (m, 3 corners, 3)
-    # Angle at corner i is opposite edge (i+1, i+2); cot = dot / |cross| (|cross| = 2 area).
-    e1 = np.roll(corner, -1, axis=1) - corner
-    e2 = np.roll(corner, -2, axis=1) - corner
-    cross = np.linalg.norm(np.cross(e1, e2), axis=2)
-    cot = np.clip(np.einsum("mik,mik->mi", e1, e2) / cross, 0.0, COT_MAX)
-    i, j = np.roll(t, -1, axis=1).ravel(), np.roll(t, -2, axis=1).ravel()
-    half = 0.5 * cot.ravel()
-    m = len(idx)
-    w = sp.coo_matrix((np.concatenate([half, half]), (np.concatenate([i, j]), np.concatenate([j, i]))),
-                      shape=(m, m)).tocsr()
-    stiffness = sp.diags(np.asarray(w.sum(axis=1)).ravel()) - w
-    # Lumped (barycentric) mass: a third of each incident triangle's area.
-    mass = np.bincount(t.ravel(), weights=np.repeat(cross[:, 0] / 6.0, 3), minlength=m)
-    mh = mass * heat[idx]
-    system = (stiffness + sp.diags(mh)).tocsr()
-    rhs = p[idx].multiply(mh[:, None]).tocsr()
-
-    comp = np.unique(label[idx], return_inverse=True)[1].ravel()
-    size = np.bincount(comp)
-    batch = np.where(size >= _BATCH_VERTICES, np.arange(len(size)), -1)[comp]
-    order = np.argsort(batch, kind="stable")
-    cuts = np.flatnonzero(np.diff(batch[order])) + 1
-    out = np.zeros((m, p.shape[1]))
-    for rows in np.split(order, cuts):
-        block = rhs[rows]
-        cols = np.unique(block.indices)
-        if len(cols) == 0:
-            continue  # cannot happen (every component has heat), but never factor for nothing
-        # Symmetric positive definite, so no pivoting is needed: SuperLU's symmetric mode keeps the
-        # fill-reducing column order on the rows too (a partial-pivoting LU was slower).
-        lu = splu(system[rows][:, rows].tocsc(), permc_spec="COLAMD", diag_pivot_thresh=0.0,
-                  options={"SymmetricMode": True})
-        out[np.ix_(rows, cols)] = lu.solve(block[:, cols].toarray())
-    return np.clip(out, 0.0, None)
-
-
 def _top_influences(w, p, k):
     """Keep the k largest weights per row, drop those under MIN_WEIGHT of the row, renormalise, sort
     descending; returns (owner column indices (n, k), weights (n, k) float32)."""
@@ -368,3 +356,19 @@ def _top_influences(w, p, k):
     weights = np.zeros((len(w), k))
     indices[:, :kk], weights[:, :kk] = top, val
     return indices, weights.astype(np.float32)
+
+
+def _variant(**fixed):
+    def method(*args, **kwargs):
+        return compute_weights(*args, **{**kwargs, **fixed})
+    return method
+
+
+# The weight methods benchmarks/weights.py --method compares (all with compute_weights' signature).
+METHODS = {
+    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False),  # bone heat as before issue 12
+    "heat-contacts": _variant(contacts=True),
+    "heat": compute_weights,
+    "robust-heat": _variant(laplacian="robust"),
+    "voxel": compute_voxel_weights,
+}

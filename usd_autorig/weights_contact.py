@@ -1,0 +1,105 @@
+"""Where separate shells of a character touch: the points of one shell lying on another's surface.
+
+A head modelled apart from its neck, a sleeve's cuff sunk into the arm, a belt on the trousers: the
+two surfaces share no vertex, so a weight solve on the surface sees two unrelated pieces and may give
+them different weights where they meet, and the seam opens in a pose.  Tying each touching point to
+the point under it on the other shell (a stiff spring between their weights) makes the two sides of
+a seam carry the same weights, so it stays closed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+# A point of one shell within this distance (fraction of height) of another shell's surface touches
+# it (modellers sink a part into the body or rest it on it; the scorer's touch is 0.0025).
+TOUCH_DISTANCE = 0.004
+
+
+def contact_pairs(points, tri, label, tol: float = TOUCH_DISTANCE):
+    """Points of one shell within ``tol`` of another shell's triangles.
+
+    Returns ``(point (P,), corners (P, 3) point indices of the triangle under it, barycentric (P, 3))``;
+    one closest-point query (libigl's AABB tree) per shell over the other shells' points inside its
+    bounding box.
+    """
+    import igl
+
+    empty = np.zeros(0, np.int64), np.zeros((0, 3), np.int64), np.zeros((0, 3))
+    if len(tri) == 0:
+        return empty
+    face_shell = label[tri[:, 0]]
+    shells, first = np.unique(face_shell, return_index=True)
+    if len(shells) < 2:
+        return empty
+    order = np.argsort(face_shell, kind="stable")
+    cuts = np.searchsorted(face_shell[order], shells)
+    bounds = np.r_[cuts, len(order)]
+    referenced = np.zeros(len(points), dtype=bool)
+    referenced[tri.ravel()] = True
+    out_p, out_c, out_b = [], [], []
+    for k, s in enumerate(shells):
+        fs = order[bounds[k]:bounds[k + 1]]
+        corners = points[tri[fs]].reshape(-1, 3)
+        lo, hi = corners.min(axis=0) - tol, corners.max(axis=0) + tol
+        cand = np.flatnonzero(referenced & (label != s) & np.all((points >= lo) & (points <= hi), axis=1))
+        if len(cand) == 0:
+            continue
+        d2, fi, closest = igl.point_mesh_squared_distance(points[cand], points, tri[fs])
+        near = np.asarray(d2) <= tol * tol
+        if not near.any():
+            continue
+        f = tri[fs[np.asarray(fi)[near]]]
+        a, b, c = (np.ascontiguousarray(points[f[:, i]]) for i in range(3))
+        bary = np.asarray(igl.barycentric_coordinates(np.ascontiguousarray(np.asarray(closest)[near]), a, b, c))
+        out_p.append(cand[near])
+        out_c.append(f)
+        out_b.append(np.clip(np.nan_to_num(bary, nan=1.0 / 3), 0.0, 1.0))
+    if not out_p:
+        return empty
+    bary = np.concatenate(out_b)
+    return np.concatenate(out_p), np.concatenate(out_c), bary / np.maximum(bary.sum(axis=1, keepdims=True), 1e-12)
+
+
+def coupling_matrix(n, point, corners, bary, strength) -> sp.csr_matrix:
+    """G^T diag(strength) G for G's rows e_point - sum_k bary_k e_corner_k: the energy
+    strength * |w_point - w_under|^2 of every contact, as an (n, n) positive semi-definite matrix."""
+    rows = np.repeat(np.arange(len(point)), 4)
+    cols = np.c_[point, corners].ravel()
+    vals = np.c_[np.ones(len(point)), -bary].ravel()
+    g = sp.csr_matrix((vals, (rows, cols)), shape=(len(point), n))
+    return (g.T @ sp.diags(strength) @ g).tocsr()
+
+
+# A shell is a rigid part (an eye, a button, a buckle, a shoulder plate, a robot's limb piece) when it
+# is no longer than this fraction of height and one bone already carries this share of its weight.
+RIGID_SIZE = 0.2
+RIGID_SHARE = 0.75
+
+
+def make_rigid(points, tri, label, w):
+    """Give every small shell that one bone mostly moves wholly to that bone (in place on the
+    (points, owners) weights ``w``), so it moves rigidly instead of bending.  The largest shell (the
+    body) is never rigid."""
+    if len(tri) == 0:
+        return w
+    a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
+    area = np.bincount(tri.ravel(), weights=np.repeat(0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1) / 3, 3),
+                       minlength=len(points))
+    shells = np.unique(label[tri[:, 0]])
+    total = np.bincount(label, weights=area, minlength=label.max() + 1)
+    body = shells[np.argmax(total[shells])]
+    for s in shells:
+        if s == body:
+            continue
+        rows = np.flatnonzero(label == s)
+        extent = points[rows].max(axis=0) - points[rows].min(axis=0)
+        if np.linalg.norm(extent) > RIGID_SIZE or total[s] <= 0:
+            continue
+        share = (w[rows] * area[rows, None]).sum(axis=0) / total[s]
+        best = int(np.argmax(share))
+        if share[best] >= RIGID_SHARE * share.sum():
+            w[rows] = 0.0
+            w[rows, best] = 1.0
+    return w
