@@ -119,7 +119,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     nearest bone they see (else the nearest) directly.  Every row sums to 1.
 
     ``laplacian``: "cotan" (clamped cotangents) or "robust" (Sharp & Crane 2020).  ``clavicle``: a
-    template clavicle heats only the top of the shoulder (_clavicle_owner).  ``rigid``: small shells
+    template clavicle heats only the top of the shoulder (_clavicle_owner).  ``rigid``: separate shells
     that one bone mostly moves move with it alone (weights_contact.make_rigid).  ``contacts``: points
     of a shell lying on a larger one take its weights (off by default: benchmarks/weights.py measured
     the seam gap 37 -> 7.7 % of height but agreement 88.3 -> 86.8 %, deformation 0.555 -> 0.629 %).

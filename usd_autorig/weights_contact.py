@@ -72,14 +72,15 @@ def coupling_matrix(n, point, corners, bary, strength) -> sp.csr_matrix:
     return (g.T @ sp.diags(strength) @ g).tocsr()
 
 
-# A shell is a rigid part (an eye, a button, a buckle, a shoulder plate, a robot's limb piece) when it
-# is no longer than this fraction of height and one bone already carries this share of its weight.
-RIGID_SIZE = 0.2
-RIGID_SHARE = 0.75
+# A separate shell is a rigid part (an eye, a button, a buckle, a helmet, a shoulder plate, a robot's
+# limb piece, a chibi's head) when one bone already carries this share of its weight: it then moves
+# with that bone alone.  No size limit: a chibi's head is half its height.  A skirt or a cape spreads
+# over several bones (hips and both thighs, spine and neck) and stays skinned.
+RIGID_SHARE = 0.7
 
 
 def make_rigid(points, tri, label, w):
-    """Give every small shell that one bone mostly moves wholly to that bone (in place on the
+    """Give every separate shell that one bone mostly moves wholly to that bone (in place on the
     (points, owners) weights ``w``), so it moves rigidly instead of bending.  The largest shell (the
     body) is never rigid."""
     if len(tri) == 0:
@@ -94,8 +95,7 @@ def make_rigid(points, tri, label, w):
         if s == body:
             continue
         rows = np.flatnonzero(label == s)
-        extent = points[rows].max(axis=0) - points[rows].min(axis=0)
-        if np.linalg.norm(extent) > RIGID_SIZE or total[s] <= 0:
+        if total[s] <= 0:
             continue
         share = (w[rows] * area[rows, None]).sum(axis=0) / total[s]
         best = int(np.argmax(share))
