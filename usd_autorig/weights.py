@@ -38,6 +38,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .raycast import RayScene
+from .weights_bones import rigger_bones
 from .weights_contact import contact_pairs, make_rigid
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
 from .weights_voxel import compute_voxel_weights
@@ -110,7 +111,7 @@ def bone_segments(positions, parents, names=None):
 
 def compute_weights(vertices, faces, positions, parents, names=None, scene: RayScene | None = None,
                     max_influences: int = 4, laplacian: str = "cotan", contacts: bool = False,
-                    rigid: bool = True, clavicle: bool = True) -> SkinWeights:
+                    rigid: bool = True, clavicle: bool = True, bones: str = "template") -> SkinWeights:
     """Bone-heat skin weights (Baran & Popovic 2007) for every vertex, top ``max_influences`` joints.
 
     ``vertices`` are all bound points (N, 3) and ``faces`` (M, 3) their triangles, in the normalised
@@ -120,7 +121,8 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
 
     ``laplacian``: "cotan" (clamped cotangents) or "robust" (Sharp & Crane 2020).  ``clavicle``: a
     template clavicle heats only the top of the shoulder (_clavicle_owner).  ``rigid``: separate shells
-    that one bone mostly moves move with it alone (weights_contact.make_rigid).  ``contacts``: points
+    that one bone mostly moves move with it alone (weights_contact.make_rigid).  ``bones``: "template"
+    (bone_segments) or "rigger" for a skeleton we did not make (weights_bones.rigger_bones).  ``contacts``: points
     of a shell lying on a larger one take its weights (off by default: benchmarks/weights.py measured
     the seam gap 37 -> 7.7 % of height but agreement 88.3 -> 86.8 %, deformation 0.555 -> 0.629 %).
     """
@@ -133,6 +135,8 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     if max_influences < 1:
         raise ValueError("max_influences must be at least 1")
     starts, ends, owner = bone_segments(positions, parents, names)
+    if bones == "rigger":  # a skeleton we did not make (--skin-only): weights_bones
+        starts, ends, owner = rigger_bones(positions, parents, vertices, faces, names)
     if len(owner) == 0:
         raise ValueError("the skeleton has no bones")
     owners, owner_col = np.unique(owner, return_inverse=True)  # the joints that get weight
@@ -371,4 +375,5 @@ METHODS = {
     "heat": compute_weights,
     "robust-heat": _variant(laplacian="robust"),
     "voxel": compute_voxel_weights,
+    "heat-rigger": _variant(bones="rigger"),
 }
