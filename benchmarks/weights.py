@@ -72,7 +72,7 @@ def our_side(skel) -> S.RigSide:
 
 def prepare(asset: common.Asset, joints: dict, skin_only: bool):
     """(character, frame, our side, our joints in the normalised frame, seconds to place them)."""
-    from usd_autorig import frame, read
+    from usd_autorig import read
     from usd_autorig.pipeline import RigOptions, rig
 
     stage = read.open_stage(str(asset.usda))
@@ -81,10 +81,19 @@ def prepare(asset: common.Asset, joints: dict, skin_only: bool):
         result = rig(stage, RigOptions(weights=False))
         return result.character, result.frame, our_side(result.skeleton), result.frame.to_local(
             result.skeleton.positions), time.perf_counter() - start
-    character = read.read_character(stage)
-    fr = frame.detect_frame(character.vertices, character.faces[character.shaping_faces], character.up_axis)
-    side = S.artist_side(joints, list(joints["joints"]))
-    return character, fr, side, fr.to_local(side.positions), time.perf_counter() - start
+    # As a user runs it: the stage carries the artist's Skeleton, the pipeline binds to it.
+    import tempfile
+
+    from benchmarks.given_skeleton import joint_order, write_stage_with_skeleton
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write_stage_with_skeleton(asset.usda, joints, Path(tmp) / f"{asset.name}.skel.usda")
+        result = rig(read.open_stage(path), RigOptions(skin_only=True, weights=False))
+    side = S.artist_side(joints, joint_order(joints))
+    if len(result.skeleton.names) != len(side.names):
+        raise ValueError(f"the pipeline read {len(result.skeleton.names)} joints of {len(side.names)}")
+    return (result.character, result.frame, side, result.frame.to_local(result.skeleton.positions),
+            time.perf_counter() - start)
 
 
 def evaluate(asset: common.Asset, method: str = "heat", skin_only: bool = False) -> dict:
@@ -196,7 +205,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="Skin weights scored against the shared characters' artist weights (issue 12).")
     ap.add_argument("--assets", default=None, help=f"ground-truth folder (default: {common.SHARED_ASSETS})")
     ap.add_argument("--method", default="heat", help="weight method (heat, or one of usd_autorig.weights.METHODS)")
-    ap.add_argument("--skin-only", action="store_true", help="weight the artist's own skeleton instead of ours")
+    ap.add_argument("--skin-only", action="store_true",
+                    help="bind to the artist's own skeleton put on the stage (the pipeline's --skin-only) instead of ours")
     ap.add_argument("--only", nargs="*", default=None, metavar="NAME", help="score only these characters")
     ap.add_argument("--json", default=None, metavar="OUT", help="write every number to this JSON file")
     args = ap.parse_args(argv)
@@ -208,6 +218,8 @@ def main(argv=None) -> int:
     _method(args.method)
     if args.only:
         assets = [a for a in assets if a.name in set(args.only)]
+    if args.skin_only and args.method == "heat":  # what --skin-only computes: bone heat on a rigger's bones
+        args.method = "heat-rigger"
     rows, summary = run(assets, args.method, args.skin_only)
     print_table(rows, summary, f"method {args.method}{', on the artist skeleton' if args.skin_only else ''}")
     if args.json:

@@ -416,3 +416,115 @@ def test_rejects_bad_input():
         compute_weights(np.full((3, 3), np.nan), np.array([[0, 1, 2]]), pos, PARENTS, NAMES)
     with pytest.raises(ValueError):
         compute_weights(np.zeros((3, 3)), np.array([[0, 1, 2]]), pos[:5], PARENTS, NAMES)
+
+
+# ------------------------------------------------------------------ issue 12: shells, rigid parts, limits
+
+
+def rotation_x(deg: float) -> np.ndarray:
+    a = np.radians(deg)
+    return np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+
+
+def subtree_turn(pos, joint: str, rot: np.ndarray) -> np.ndarray:
+    """(J, 3, 4) transforms turning ``joint`` and everything below it by ``rot`` about the joint."""
+    transforms = np.tile(np.eye(3, 4), (len(NAMES), 1, 1))
+    inside = {J[joint]}
+    for j, p in enumerate(PARENTS):  # parents come first
+        if p in inside:
+            inside.add(j)
+    pivot = pos[J[joint]]
+    for j in inside:
+        transforms[j, :, :3] = rot
+        transforms[j, :, 3] = pivot - rot @ pivot
+    return transforms
+
+
+def seam_gap(vertices, faces, sw, transforms) -> float:
+    """The largest distance that opens between a point of one shell and the point under it on another
+    shell it touched at rest."""
+    from scipy.sparse.csgraph import connected_components
+    import scipy.sparse as sp
+    from usd_autorig.weights_contact import contact_pairs
+
+    n = len(vertices)
+    graph = sp.coo_matrix((np.ones(2 * len(faces)), (faces[:, :2].ravel(), faces[:, 1:].ravel())), shape=(n, n))
+    label = connected_components(graph, directed=False)[1]
+    point, corners, bary = contact_pairs(vertices, faces, label, tol=0.0025)
+    assert len(point) > 20, "the shells do not touch: the test would prove nothing"
+    rest = np.linalg.norm(vertices[point] - np.einsum("pk,pkc->pc", bary, vertices[corners]), axis=1)
+    posed = skin(vertices, sw, transforms)
+    moved = np.linalg.norm(posed[point] - np.einsum("pk,pkc->pc", bary, posed[corners]), axis=1)
+    return float((moved - rest).max())
+
+
+def test_seam_between_two_shells_stays_closed():
+    """A head sphere sunk into a separate neck tube: with contacts, the head's points on the neck take
+    the neck's weights under them, so nodding the head opens no seam (without, it opens)."""
+    parts, pos = humanoid(T_ARMS)
+    vertices, faces, _ = concatenate({k: parts[k] for k in ("torso", "neck", "head")})
+    scene = RayScene(vertices, faces)
+    nod = subtree_turn(pos, "Head", rotation_x(30))
+    tied = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, contacts=True)
+    loose = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, contacts=False)
+    check_valid(tied, len(vertices))
+    opened, closed = seam_gap(vertices, faces, loose, nod), seam_gap(vertices, faces, tied, nod)
+    assert closed < 0.005  # issue 12: at most 0.5 % of height
+    assert opened > 2 * closed  # the seam the contacts close
+
+
+def test_rigid_prop_moves_with_its_bone():
+    """A box held in the left hand (a separate shell) moves with the hand alone, rigidly."""
+    parts, pos = humanoid(T_ARMS)
+    prop = trimesh.creation.box(extents=(0.03, 0.12, 0.03))
+    prop.apply_translation((0.55, 0.79, 0.04))
+    parts["prop"] = trimesh.Trimesh(*_subdivided(prop))
+    vertices, faces, slices = concatenate(parts)
+    sw = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=RayScene(vertices, faces))
+    check_valid(sw, len(vertices))
+    rows = np.arange(len(vertices))[slices["prop"]]
+    assert np.all(sw.indices[rows, 0] == J["LeftHand"]) and np.all(sw.weights[rows, 0] == 1.0)
+    posed = skin(vertices, sw, forearm_bend(pos))[rows]
+    rest = vertices[rows]
+    np.testing.assert_allclose(np.linalg.norm(posed[:, None] - posed[None], axis=2),
+                               np.linalg.norm(rest[:, None] - rest[None], axis=2), atol=1e-6)
+    assert np.linalg.norm(posed - rest, axis=1).min() > 0.1  # it did move
+
+
+def _subdivided(mesh):
+    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=0.012)
+    return v, f
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_influence_limit(t_pose, k):
+    vertices, faces, _, pos, scene, full = t_pose
+    sw = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, max_influences=k)
+    check_valid(sw, len(vertices), k=k)
+    # The kept joints are the k heaviest of the four, renormalised.
+    np.testing.assert_array_equal(sw.indices[:, 0], full.indices[:, 0])
+    if k > 1:
+        assert (sw.weights[:, 1] > 0).sum() > 100  # blends survive the limit
+
+
+def test_rigger_bones_leave_out_a_floor_root_and_ik_controls():
+    """A rigger's skeleton: a root on the floor, IK targets, a one-joint arm with no child.  The root
+    and the controls get no weight; the leaf arm does."""
+    parts, pos = humanoid(T_ARMS)
+    vertices, faces, slices = concatenate(parts)
+    names = list(NAMES) + ["root", "LeftFootIK", "LeftHandPole"]
+    extra = np.array([[0.0, 0.0, 0.0], [0.09, 0.05, 0.0], [0.34, 0.79, -0.3]])
+    rigger_pos = np.vstack([pos, extra])
+    root = len(NAMES)
+    parents = [p if p >= 0 else root for p in PARENTS] + [-1, root, root]
+    # The forearm a leaf (no child): the hand hangs from the root on the floor instead.
+    parents[J["LeftHand"]] = root
+    parents[J["LeftHand_End"]] = J["LeftHand"]
+    sw = compute_weights(vertices, faces, rigger_pos, np.array(parents), names, scene=RayScene(vertices, faces),
+                         bones="rigger")
+    used = set(np.unique(sw.indices[sw.weights > 0]))
+    assert not used & {root, root + 1, root + 2}
+    assert J["LeftForeArm"] in used  # a leaf inside the body is a bone of its own
+    w = dense(sw)  # every index is a template joint (asserted just above)
+    arm = np.arange(len(vertices))[slices["left_arm"]]
+    assert (w[arm, J["LeftForeArm"]] > 0.5).sum() > 50

@@ -55,6 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", default="mixamo", metavar="NAME|FILE.json",
                    help="joint names: mixamo (default), vrm (VRM 1.0 humanoid), ue5 (Unreal mannequin), "
                    "or a JSON file mapping our joint names to yours")
+    p.add_argument("--skin-only", action="store_true",
+                   help="bind the meshes to the Skeleton already on the stage (kept exactly) instead of placing joints")
     p.add_argument("--max-influences", type=int, default=4, metavar="N",
                    help="joints per vertex in the skin weights, sorted and normalised (default 4)")
     p.add_argument("--debug", default=None, metavar="DIR",
@@ -90,7 +92,8 @@ def main(argv=None) -> int:
         if args.max_influences < 1:
             raise UsageError(f"--max-influences must be at least 1, not {args.max_influences}")
         options = RigOptions(time=args.time, up=args.up, forward=args.forward, prim=args.prim,
-                             debug_dir=args.debug, profile=args.profile, max_influences=args.max_influences)
+                             debug_dir=args.debug, profile=args.profile, max_influences=args.max_influences,
+                             skin_only=args.skin_only)
         results, reports = rig_file(args.input, args.output, options, flatten=args.flatten, replace=args.replace)
     except AutoRigError as exc:
         if verbose:

@@ -84,25 +84,32 @@ def rig_all(stage: Usd.Stage, options: RigOptions | None = None) -> list[Rig]:
     options = options or RigOptions()
     start = time.perf_counter()
     mesh = read.read_character(stage, root=options.prim, time=options.time)
-    characters = read.split_characters(mesh)
+    given = None
+    if options.skin_only:  # every mesh binds to the one Skeleton a rigger made
+        from .given import find_skeleton
+
+        given = find_skeleton(stage, options.prim, mesh.source, options.time)
+        characters = [mesh]
+    else:
+        characters = read.split_characters(mesh)
     seconds = time.perf_counter() - start
-    rigs = [_guarded(character, options) for character in characters]
+    rigs = [_guarded(character, options, given) for character in characters]
     for r in rigs:
         r.timings["read"] = seconds
     return rigs
 
 
-def _guarded(character: read.CharacterMesh, options: RigOptions) -> Rig:
+def _guarded(character: read.CharacterMesh, options: RigOptions, given=None) -> Rig:
     where = character.source if character.root_path in ("/", "") else f"{character.source}: {character.root_path}"
     try:
-        return _rig_character(character, options, where)
+        return _rig_character(character, options, where, given)
     except AutoRigError:
         raise
     except Exception as exc:  # a bug of ours, not a bad input: say so in one line
         raise RigFailure(f"{where}: rigging failed on an input that looked riggable (internal error: {type(exc).__name__}: {exc})") from exc
 
 
-def _rig_character(character: read.CharacterMesh, options: RigOptions, where: str) -> Rig:
+def _rig_character(character: read.CharacterMesh, options: RigOptions, where: str, given=None) -> Rig:
     shaping = character.faces[character.shaping_faces]
     up = frame.parse_axis(options.up, "up")
     fwd = frame.parse_axis(options.forward, "forward")
@@ -130,6 +137,8 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     remap[used] = np.arange(len(used))
     with clock("ray scene"):
         scene = RayScene(local[used], remap[shaping])
+    if given is not None:
+        return _skin_given(character, fr, local, scene, given, options, clock)
     with clock("silhouette and body map"):
         sil = silhouette.frontal_silhouette(scene, lo, hi)
     cut = bmap = placement = None
@@ -174,6 +183,22 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
                timings=clock.seconds)
 
 
+def _skin_given(character, fr, local, scene, given, options: RigOptions, clock) -> Rig:
+    """--skin-only: weights for the Skeleton on the stage (given.GivenSkeleton), kept as it is."""
+    from . import weights
+
+    skel = given.skeleton
+    skin = None
+    if options.weights:
+        with clock("weights"):
+            skin = weights.compute_weights(local, character.faces, fr.to_local(skel.positions), skel.parents,
+                                           skel.names, scene=scene, max_influences=options.max_influences,
+                                           bones="rigger")
+    return Rig(character=character, frame=fr, skeleton=skel, weights=skin,
+               diagnostics={"frame": fr.describe(), "height": fr.height, "skeleton": given.path},
+               timings=clock.seconds)
+
+
 def rig_file(input_path: str, output_path: str, options: RigOptions | None = None, *,
              flatten: bool = False, replace: bool = False):
     """Rig the character in ``input_path`` and write the rig to ``output_path``.
@@ -194,7 +219,7 @@ def rig_file(input_path: str, output_path: str, options: RigOptions | None = Non
     if options.prim is not None and not Sdf.Path.IsValidPathString(options.prim):
         raise UsageError(f"{input_path}: --prim {options.prim!r} is not a valid prim path")
     root = stage.GetPrimAtPath(options.prim) if options.prim else stage.GetPseudoRoot()
-    if root and not replace:
+    if root and not replace and not options.skin_only:
         for prim in Usd.PrimRange(root, Usd.TraverseInstanceProxies()):
             if prim.IsA(UsdSkel.Skeleton):
                 raise InputError(
@@ -205,6 +230,14 @@ def rig_file(input_path: str, output_path: str, options: RigOptions | None = Non
     for r in results:
         r.timings["read"] += opened
     start = time.perf_counter()
+    if options.skin_only:
+        from .bindings import write_bindings
+
+        given = results[0].diagnostics["skeleton"]
+        reports = [write_bindings(stage, input_path, output_path, results[0].character, given, results[0].weights,
+                                  flatten=flatten, time=options.time)]
+        results[0].timings["write"] = time.perf_counter() - start
+        return results, reports
     reports = write.write_rigs(stage, input_path, output_path,
                                [(r.character, r.skeleton, r.weights, _record(r)) for r in results],
                                flatten=flatten, replace=replace, time=options.time, profile=profile)

@@ -39,7 +39,7 @@ from scipy.spatial import cKDTree
 
 from .raycast import RayScene
 from .weights_bones import rigger_bones
-from .weights_contact import contact_pairs, make_rigid
+from .weights_contact import close_seams, contact_pairs, make_rigid
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
 from .weights_voxel import compute_voxel_weights
 
@@ -194,8 +194,11 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
             if len(point):
                 coupling = (point, corners, bary)
         w[active] = _solve_heat(points, tri, active, label, heat, p, coupling, laplacian)
+        fixed = np.zeros(len(points), dtype=bool)
         if rigid:
-            make_rigid(points, tri, label, w)
+            fixed = make_rigid(points, tri, label, w)
+        if coupling is not None:
+            close_seams(w, *coupling, fixed)
 
     cols, weights = _top_influences(w, p, max_influences)
     # Padding slots (weight 0) point at joint 0 rather than at whatever joint was dropped there.

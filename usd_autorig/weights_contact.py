@@ -80,11 +80,12 @@ RIGID_SHARE = 0.7
 
 
 def make_rigid(points, tri, label, w):
-    """Give every separate shell that one bone mostly moves wholly to that bone (in place on the
+    """(n,) bool: the points made rigid.  Give every separate shell that one bone mostly moves wholly to that bone (in place on the
     (points, owners) weights ``w``), so it moves rigidly instead of bending.  The largest shell (the
     body) is never rigid."""
+    rigid = np.zeros(len(points), dtype=bool)
     if len(tri) == 0:
-        return w
+        return rigid
     a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
     area = np.bincount(tri.ravel(), weights=np.repeat(0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1) / 3, 3),
                        minlength=len(points))
@@ -102,4 +103,38 @@ def make_rigid(points, tri, label, w):
         if share[best] >= RIGID_SHARE * share.sum():
             w[rows] = 0.0
             w[rows, best] = 1.0
+            rigid[rows] = True
+    return rigid
+
+
+# Rounds of averaging across the contacts (close_seams): a band of touching points settles in a few.
+SEAM_ROUNDS = 30
+
+
+def close_seams(w, point, corners, bary, fixed):
+    """Make the two sides of every contact carry the same weights: each touching point and the point
+    under it on the other shell move to their mean, round after round (in place on ``w``, (n, owners)).
+    Points of a rigid shell (``fixed``) keep theirs: the other side takes them."""
+    if len(point) == 0:
+        return w
+    free_point = ~fixed[point]
+    free_corner = ~fixed[corners]
+    for _ in range(SEAM_ROUNDS):
+        under = np.einsum("pk,pkj->pj", bary, w[corners])
+        gap = w[point] - under
+        both = free_point & free_corner.any(axis=1)
+        # Who moves: both halfway when both may, else the free side all the way.
+        move_point = np.where(both, 0.5, np.where(free_point, 1.0, 0.0))[:, None] * -gap
+        move_under = np.where(both, 0.5, np.where(free_point, 0.0, 1.0))[:, None] * gap
+        step = np.zeros_like(w)
+        count = np.zeros(len(w))
+        np.add.at(step, point, move_point)
+        np.add.at(count, point, 1.0)
+        share = bary * free_corner  # the under-point's change goes to its free corners by barycentric share
+        norm = np.maximum((share ** 2).sum(axis=1, keepdims=True), 1e-12)
+        for k in range(3):
+            np.add.at(step, corners[:, k], move_under * (share[:, k:k + 1] / norm))
+            np.add.at(count, corners[:, k], (share[:, k] > 0).astype(float))
+        w += step / np.maximum(count, 1.0)[:, None]
+        np.clip(w, 0.0, None, out=w)
     return w
