@@ -67,3 +67,62 @@ def test_one_character_end_to_end(shared_assets, name):
     assert row["scored_vertices"] == row["vertices"] and not row["parts_without_truth"]
     assert not row["truth_prims_not_rigged"]
     assert 0.3 < row["overlap"] <= 1.0 and 0.3 < row["dominant"] <= 1.0 and 0.0 <= row["gross"] < 0.2
+
+
+# ------------------------------------------------------------------------- issue 12's scorer
+
+from benchmarks import weights_score as S  # noqa: E402
+
+
+def test_coarse_fallback_goes_up_to_a_segment_both_rigs_have():
+    chibi = {"torso", "head", "l_upperarm", "r_upperarm", "l_thigh", "r_thigh"}
+    m = S.fallback(set(S.SEGMENTS), chibi)
+    assert m["l_hand"] == m["l_forearm"] == "l_upperarm" and m["r_foot"] == "r_thigh"
+    assert all(m[s] == s for s in chibi)
+    assert S.COARSE["l_shoulder"] == "l_upperarm" and S.COARSE["neck"] == "head" and S.COARSE["l_toe"] == "l_foot"
+
+
+def _two_bone_rig():
+    # Hips at the origin, a left thigh joint below it on +x; y up, z forward.
+    names = ("hips", "thigh", "knee")
+    return S.RigSide(names, np.array([-1, 0, 1]), np.array([[0, 1, 0], [0.1, 0.9, 0], [0.1, 0.5, 0]], float),
+                     ("hips", "l_hip", "l_knee"), {"hips": 0, "l_hip": 1, "l_knee": 2})
+
+
+def test_coarse_agreement_is_area_weighted_on_the_dominant_bone():
+    rig = _two_bone_rig()
+    verts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    area = S.vertex_areas(verts, faces)
+    np.testing.assert_allclose(area.sum(), 1.0)  # two right triangles of area 1/2
+    idx = np.array([[0, 1]] * 4)
+    art_w = np.array([[0.6, 0.4]] * 4)
+    ours_w = art_w.copy()
+    ours_w[1] = [0.3, 0.7]  # vertex 1 (area 1/6) dominated by the thigh instead of the hips
+    scored = np.ones(4, bool)
+    same = S.coarse_agreement(rig, idx, art_w, rig, idx, art_w, area, scored)["coarse"]
+    off = S.coarse_agreement(rig, idx, ours_w, rig, idx, art_w, area, scored)["coarse"]
+    assert same == 1.0 and off == pytest.approx(1 - area[1])
+
+
+def test_identical_rigs_deform_alike_and_a_torn_seam_is_measured():
+    hips_thigh = _two_bone_rig()
+    rig = S.RigSide(hips_thigh.names, hips_thigh.parents, hips_thigh.positions * [-1, 1, 1],
+                    ("hips", "r_hip", "r_knee"), {"hips": 0, "r_hip": 1, "r_knee": 2})
+    # Two triangles of two shells meeting along an edge on the right thigh (x = -0.1, y 0.6..0.8).
+    verts = np.array([[-0.1, 0.6, 0], [-0.1, 0.8, 0], [-0.15, 0.7, 0.05],
+                      [-0.1, 0.6, 0], [-0.1, 0.8, 0], [-0.05, 0.7, 0.05]])
+    faces = np.array([[0, 1, 2], [3, 4, 5]])
+    touch = S.touching_pairs(verts, faces, np.array([0, 0, 0, 1, 1, 1]), 1.0)
+    assert len(touch[0]) >= 4
+    idx = np.array([[1, 0]] * 6)
+    w = np.array([[1.0, 0.0]] * 6)
+    up, fwd, scored = np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), np.ones(6, bool)
+    d = S.deformation(verts, faces, 1.0, up, fwd, rig, idx, w, rig, idx, w, scored, touch)
+    assert d["poses"] == ["right knee 90", "right hip flexed 45"]  # the others need joints this rig lacks
+    assert d["deform_mean"] == pytest.approx(0, abs=1e-12) and d["seam_gap"] == pytest.approx(0, abs=1e-9)
+    torn = w.copy()
+    torn[3:] = [0.0, 1.0]  # the second shell on the hips: the flexed hip pulls the first off it
+    d = S.deformation(verts, faces, 1.0, up, fwd, rig, idx, torn, rig, idx, w, scored, touch)
+    assert d["seam_gap"] > 5 and d["artist_seam_gap"] == pytest.approx(0, abs=1e-9)  # % of height
+    assert d["deform_mean"] > 1
