@@ -39,7 +39,7 @@ from scipy.spatial import cKDTree
 
 from .raycast import RayScene
 from .weights_bones import rigger_bones
-from .weights_contact import close_seams, contact_pairs, make_rigid
+from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
 from .weights_voxel import compute_voxel_weights
 
@@ -78,6 +78,12 @@ CANDIDATE_BONES = 4
 MIN_BONE_DISTANCE = 1e-4
 # Triangles with less area than this (after welding) are degenerate and left out of the Laplacian.
 MIN_TRIANGLE_AREA = 1e-14
+# Template bones that move a separate shell together, the last the one it follows (_rigid_units).
+RIGID_UNITS = (("Neck", "Head"),)
+# Template joints of the trunk and head, the bones a loose layer hangs from (weights_contact.loose_shells).
+TRUNK = ("Hips", "Spine", "Spine1", "Spine2", "Neck", "Head")
+# Share of a loose layer's points nearest a trunk bone for it to hang from the trunk.
+HANGING_SHARE = 0.25
 # Template joints that are clavicles (_clavicle_owner).
 CLAVICLES = ("LeftShoulder", "RightShoulder")
 # A weight below this fraction of its row is dropped before renormalising.
@@ -156,6 +162,19 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         normals = _vertex_normals(points, tri, label)
         scene_normals = _scene_normals(scene)
     seg, seg_dist, sight = _nearest_bones(points, normals, starts, ends, scene, scene_normals)
+    trunk = _trunk_bones(owner, names)
+    if len(trunk) >= seg.shape[1] and len(tri):
+        # A separate shell with no bone inside it (a cape, a hood, hair) hangs from the trunk: its
+        # bones are the spine's and the head's, not the thighs' its hem reaches down to.
+        # ... if it hangs from there at all: part of it nearest a trunk bone (not a hand's piece).
+        near_trunk = np.bincount(label, weights=np.isin(seg[:, 0], trunk), minlength=label.max() + 1)
+        near_trunk /= np.maximum(np.bincount(label, minlength=label.max() + 1), 1)
+        hanging = loose_shells(points, tri, label, starts, ends) & (near_trunk >= HANGING_SHARE)
+        loose = np.flatnonzero(hanging[label] & active)
+        if len(loose):
+            normal = None if normals is None else normals[loose]
+            sub = _nearest_bones(points[loose], normal, starts[trunk], ends[trunk], scene, scene_normals)
+            seg[loose], seg_dist[loose], sight[loose] = trunk[sub[0]], sub[1], sub[2]
     # A bone much farther than the nearest does not heat the vertex even if it sees it: on top of the
     # head a vertex may see a shoulder through the skull and not the head bone beside it.
     in_range = seg_dist <= VISIBLE_RANGE * seg_dist[:, :1] + 1e-12
@@ -196,7 +215,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         w[active] = _solve_heat(points, tri, active, label, heat, p, coupling, laplacian)
         fixed = np.zeros(len(points), dtype=bool)
         if rigid:
-            fixed = make_rigid(points, tri, label, w)
+            fixed = make_rigid(points, tri, label, w, _rigid_units(names, owners))
         if coupling is not None:
             close_seams(w, *coupling, fixed)
 
@@ -204,6 +223,24 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     # Padding slots (weight 0) point at joint 0 rather than at whatever joint was dropped there.
     indices = np.where(weights > 0, owners[cols], 0).astype(np.int32)
     return SkinWeights(indices[weld], weights[weld])
+
+
+def _trunk_bones(owner, names):
+    """Indices of the bones owned by template trunk joints (none without template names)."""
+    if names is None:
+        return np.zeros(0, dtype=np.int64)
+    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    return np.flatnonzero([leaf[o] in TRUNK for o in owner])
+
+
+def _rigid_units(names, owners):
+    """Bone groups that move a separate shell together (weights_contact.make_rigid): a head modelled
+    apart (a chibi's, a helmet) has no neck to bend, it turns with the head over neck and head."""
+    if names is None:
+        return ()
+    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    col = {leaf[j]: c for c, j in enumerate(owners)}
+    return tuple((tuple(col[n] for n in group), col[group[-1]]) for group in RIGID_UNITS if all(n in col for n in group))
 
 
 def _clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names):

@@ -79,10 +79,11 @@ def coupling_matrix(n, point, corners, bary, strength) -> sp.csr_matrix:
 RIGID_SHARE = 0.7
 
 
-def make_rigid(points, tri, label, w):
+def make_rigid(points, tri, label, w, units=()):
     """(n,) bool: the points made rigid.  Give every separate shell that one bone mostly moves wholly to that bone (in place on the
     (points, owners) weights ``w``), so it moves rigidly instead of bending.  The largest shell (the
-    body) is never rigid."""
+    body) is never rigid.  ``units``: (columns, target column) groups of bones that move such a
+    shell together (a separate head over the neck and head bones moves with the head)."""
     rigid = np.zeros(len(points), dtype=bool)
     if len(tri) == 0:
         return rigid
@@ -100,6 +101,11 @@ def make_rigid(points, tri, label, w):
             continue
         share = (w[rows] * area[rows, None]).sum(axis=0) / total[s]
         best = int(np.argmax(share))
+        for cols, target in units:
+            if share[list(cols)].sum() >= RIGID_SHARE * share.sum():
+                best = target
+                share = share.copy()
+                share[best] = share[list(cols)].sum()
         if share[best] >= RIGID_SHARE * share.sum():
             w[rows] = 0.0
             w[rows, best] = 1.0
@@ -138,3 +144,30 @@ def close_seams(w, point, corners, bary, fixed):
         w += step / np.maximum(count, 1.0)[:, None]
         np.clip(w, 0.0, None, out=w)
     return w
+
+
+# A bone passes inside a shell where the shell's winding number at a point of it exceeds this.
+INSIDE_WINDING = 0.5
+
+
+def loose_shells(points, tri, label, starts, ends) -> np.ndarray:
+    """(label count,) bool: the separate shells (not the largest) that no bone passes inside, by the
+    generalised winding number of each shell at points along every bone (Jacobson et al. 2013; libigl's
+    fast version holds on open sheets): a cape, a hood, hair, a skirt's sheet in front of the legs."""
+    import igl
+
+    out = np.zeros(label.max() + 1, dtype=bool)
+    if len(tri) == 0:
+        return out
+    t = np.linspace(0.0, 1.0, 9)
+    samples = (starts[:, None] + t[None, :, None] * (ends - starts)[:, None]).reshape(-1, 3)
+    face_shell = label[tri[:, 0]]
+    a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
+    area = np.bincount(face_shell, weights=np.linalg.norm(np.cross(b - a, c - a), axis=1), minlength=len(out))
+    body = int(np.argmax(area))
+    for s in np.unique(face_shell):
+        if s == body:
+            continue
+        winding = igl.fast_winding_number(points, np.ascontiguousarray(tri[face_shell == s]), samples)
+        out[s] = np.abs(winding).max() < INSIDE_WINDING
+    return out
