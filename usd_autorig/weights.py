@@ -40,6 +40,7 @@ from scipy.spatial import cKDTree
 from .raycast import RayScene
 from .weights_bones import rigger_bones
 from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid
+from .weights_template import HANGING_SHARE, clavicle_owner, rigid_units, trunk_bones
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
 from .weights_voxel import compute_voxel_weights
 
@@ -78,14 +79,6 @@ CANDIDATE_BONES = 4
 MIN_BONE_DISTANCE = 1e-4
 # Triangles with less area than this (after welding) are degenerate and left out of the Laplacian.
 MIN_TRIANGLE_AREA = 1e-14
-# Template bones that move a separate shell together, the last the one it follows (_rigid_units).
-RIGID_UNITS = (("Neck", "Head"),)
-# Template joints of the trunk and head, the bones a loose layer hangs from (weights_contact.loose_shells).
-TRUNK = ("Hips", "Spine", "Spine1", "Spine2", "Neck", "Head")
-# Share of a loose layer's points nearest a trunk bone for it to hang from the trunk.
-HANGING_SHARE = 0.25
-# Template joints that are clavicles (_clavicle_owner).
-CLAVICLES = ("LeftShoulder", "RightShoulder")
 # A weight below this fraction of its row is dropped before renormalising.
 MIN_WEIGHT = 1e-3
 # Vertices per chunk of the vertex-to-bone distance computation (bounds memory at ~1M vertices).
@@ -126,7 +119,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     nearest bone they see (else the nearest) directly.  Every row sums to 1.
 
     ``laplacian``: "cotan" (clamped cotangents) or "robust" (Sharp & Crane 2020).  ``clavicle``: a
-    template clavicle heats only the top of the shoulder (_clavicle_owner).  ``rigid``: separate shells
+    template clavicle heats only the top of the shoulder (clavicle_owner).  ``rigid``: separate shells
     that one bone mostly moves move with it alone (weights_contact.make_rigid).  ``bones``: "template"
     (bone_segments) or "rigger" for a skeleton we did not make (weights_bones.rigger_bones).  ``contacts``: points
     of a shell lying on a larger one take its weights (off by default: benchmarks/weights.py measured
@@ -162,7 +155,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         normals = _vertex_normals(points, tri, label)
         scene_normals = _scene_normals(scene)
     seg, seg_dist, sight = _nearest_bones(points, normals, starts, ends, scene, scene_normals)
-    trunk = _trunk_bones(owner, names)
+    trunk = trunk_bones(owner, names)
     if len(trunk) >= seg.shape[1] and len(tri):
         # A separate shell with no bone inside it (a cape, a hood, hair) hangs from the trunk: its
         # bones are the spine's and the head's, not the thighs' its hem reaches down to.
@@ -199,7 +192,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     shared = use & (seg_dist <= ref[:, None] * SHARED_FACTOR + 1e-12)
     rows = np.broadcast_to(np.arange(len(points))[:, None], shared.shape)[shared]
     share = 1.0 / shared.sum(axis=1)
-    target = _clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names if clavicle else None)
+    target = clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names if clavicle else None)
     p = sp.csr_matrix(
         (share[rows], (rows, target[shared])), shape=(len(points), len(owners))
     )  # duplicates (two bones of one owner) are summed
@@ -215,7 +208,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         w[active] = _solve_heat(points, tri, active, label, heat, p, coupling, laplacian)
         fixed = np.zeros(len(points), dtype=bool)
         if rigid:
-            fixed = make_rigid(points, tri, label, w, _rigid_units(names, owners))
+            fixed = make_rigid(points, tri, label, w, rigid_units(names, owners))
         if coupling is not None:
             close_seams(w, *coupling, fixed)
 
@@ -223,46 +216,6 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     # Padding slots (weight 0) point at joint 0 rather than at whatever joint was dropped there.
     indices = np.where(weights > 0, owners[cols], 0).astype(np.int32)
     return SkinWeights(indices[weld], weights[weld])
-
-
-def _trunk_bones(owner, names):
-    """Indices of the bones owned by template trunk joints (none without template names)."""
-    if names is None:
-        return np.zeros(0, dtype=np.int64)
-    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
-    return np.flatnonzero([leaf[o] in TRUNK for o in owner])
-
-
-def _rigid_units(names, owners):
-    """Bone groups that move a separate shell together (weights_contact.make_rigid): a head modelled
-    apart (a chibi's, a helmet) has no neck to bend, it turns with the head over neck and head."""
-    if names is None:
-        return ()
-    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
-    col = {leaf[j]: c for c, j in enumerate(owners)}
-    return tuple((tuple(col[n] for n in group), col[group[-1]]) for group in RIGID_UNITS if all(n in col for n in group))
-
-
-def _clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names):
-    """(n, k) owner column heating each point through each candidate bone.  A clavicle (a template
-    ``*Shoulder`` joint) heats only the points above its bone, the top of the shoulder where artists
-    paint it; the chest and armpit below it are its parent's (the chest bone's)."""
-    target = owner_col[seg]
-    if names is None:
-        return target
-    parents = np.asarray(parents)
-    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
-    col = {j: c for c, j in enumerate(owners)}
-    for b in np.flatnonzero([leaf[o] in CLAVICLES and parents[o] in col for o in owner]):
-        hit = seg == b
-        if not hit.any():
-            continue
-        rows = np.nonzero(hit)[0]
-        axis = ends[b] - starts[b]
-        t = np.clip((points[rows] - starts[b]) @ axis / max(axis @ axis, 1e-300), 0.0, 1.0)
-        below = points[rows, 1] < starts[b, 1] + t * axis[1]
-        target[rows[below], np.nonzero(hit)[1][below]] = col[parents[owner[b]]]
-    return target
 
 
 def _weld(vertices):

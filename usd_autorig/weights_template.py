@@ -1,0 +1,60 @@
+"""Where artists put the template's segments, as rules on our own template skeleton's bones (a
+rigger's skeleton, ``--skin-only``, has other names and gets none of them).
+
+- The clavicle takes the top of the shoulder only: below its bone the chest's bone heats.
+- A separate head (a chibi's, a helmet) moves with the head over neck and head bones together.
+- A loose layer hanging from the trunk (a cape, a hood, hair) is heated by the trunk and head bones.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Template bones that move a separate shell together, the last the one it follows (rigid_units).
+RIGID_UNITS = (("Neck", "Head"),)
+# Template joints of the trunk and head, the bones a loose layer hangs from (weights_contact.loose_shells).
+TRUNK = ("Hips", "Spine", "Spine1", "Spine2", "Neck", "Head")
+# Share of a loose layer's points nearest a trunk bone for it to hang from the trunk.
+HANGING_SHARE = 0.25
+# Template joints that are clavicles (clavicle_owner).
+CLAVICLES = ("LeftShoulder", "RightShoulder")
+
+
+def trunk_bones(owner, names):
+    """Indices of the bones owned by template trunk joints (none without template names)."""
+    if names is None:
+        return np.zeros(0, dtype=np.int64)
+    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    return np.flatnonzero([leaf[o] in TRUNK for o in owner])
+
+
+def rigid_units(names, owners):
+    """Bone groups that move a separate shell together (weights_contact.make_rigid): a head modelled
+    apart (a chibi's, a helmet) has no neck to bend, it turns with the head over neck and head."""
+    if names is None:
+        return ()
+    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    col = {leaf[j]: c for c, j in enumerate(owners)}
+    return tuple((tuple(col[n] for n in group), col[group[-1]]) for group in RIGID_UNITS if all(n in col for n in group))
+
+
+def clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names):
+    """(n, k) owner column heating each point through each candidate bone.  A clavicle (a template
+    ``*Shoulder`` joint) heats only the points above its bone, the top of the shoulder where artists
+    paint it; the chest and armpit below it are its parent's (the chest bone's)."""
+    target = owner_col[seg]
+    if names is None:
+        return target
+    parents = np.asarray(parents)
+    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    col = {j: c for c, j in enumerate(owners)}
+    for b in np.flatnonzero([leaf[o] in CLAVICLES and parents[o] in col for o in owner]):
+        hit = seg == b
+        if not hit.any():
+            continue
+        rows = np.nonzero(hit)[0]
+        axis = ends[b] - starts[b]
+        t = np.clip((points[rows] - starts[b]) @ axis / max(axis @ axis, 1e-300), 0.0, 1.0)
+        below = points[rows, 1] < starts[b, 1] + t * axis[1]
+        target[rows[below], np.nonzero(hit)[1][below]] = col[parents[owner[b]]]
+    return target
