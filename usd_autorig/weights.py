@@ -40,7 +40,7 @@ from scipy.spatial import cKDTree
 from .raycast import RayScene
 from .weights_bones import rigger_bones
 from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid
-from .weights_template import HANGING_SHARE, clavicle_owner, rigid_units, trunk_bones
+from .weights_template import HANGING_SHARE, clavicle_owner, owner_axes, rigid_units, trunk_bones
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
 from .weights_voxel import compute_voxel_weights
 
@@ -208,7 +208,9 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         w[active] = _solve_heat(points, tri, active, label, heat, p, coupling, laplacian)
         fixed = np.zeros(len(points), dtype=bool)
         if rigid:
-            fixed = make_rigid(points, tri, label, w, rigid_units(names, owners))
+            fixed = make_rigid(points, tri, label, w, rigid_units(names, owners),
+                               owner_axes(positions, parents, names, owners),
+                               None if names is None else np.asarray(positions, float)[np.asarray(parents) < 0][0])
         if coupling is not None:
             close_seams(w, *coupling, fixed)
 

@@ -77,13 +77,21 @@ def coupling_matrix(n, point, corners, bary, strength) -> sp.csr_matrix:
 # with that bone alone.  No size limit: a chibi's head is half its height.  A skirt or a cape spreads
 # over several bones (hips and both thighs, spine and neck) and stays skinned.
 RIGID_SHARE = 0.7
+# ... or this share where the shell lies within the bone's slab, up to SLAB_MARGIN of the bone's length
+# (and of the shell's area) outside it.
+SLAB_SHARE = 0.4
+SLAB_MARGIN = 0.05
 
 
-def make_rigid(points, tri, label, w, units=()):
+def make_rigid(points, tri, label, w, units=(), axes=None, root=None):
     """(n,) bool: the points made rigid.  Give every separate shell that one bone mostly moves wholly to that bone (in place on the
     (points, owners) weights ``w``), so it moves rigidly instead of bending.  The largest shell (the
     body) is never rigid.  ``units``: (columns, target column) groups of bones that move such a
-    shell together (a separate head over the neck and head bones moves with the head)."""
+    shell together (a separate head over the neck and head bones moves with the head).  ``axes``
+    (weights_template.owner_axes): a shell that lies within its main bone's slab, between the bone's
+    joint and its child's (beyond, for a bone that ends in a leaf), needs only SLAB_SHARE: a chibi's
+    head above its head joint, a robot's forearm piece between elbow and wrist.  ``root``: the root
+    joint, to find the body by (else the largest shell)."""
     rigid = np.zeros(len(points), dtype=bool)
     if len(tri) == 0:
         return rigid
@@ -93,6 +101,9 @@ def make_rigid(points, tri, label, w, units=()):
     shells = np.unique(label[tri[:, 0]])
     total = np.bincount(label, weights=area, minlength=label.max() + 1)
     body = shells[np.argmax(total[shells])]
+    if root is not None:  # the body is the shell around the root joint (a chibi's head is larger)
+        used = np.flatnonzero(np.isin(label, shells))
+        body = label[used[np.argmin(np.linalg.norm(points[used] - root, axis=1))]]
     for s in shells:
         if s == body:
             continue
@@ -106,7 +117,16 @@ def make_rigid(points, tri, label, w, units=()):
                 best = target
                 share = share.copy()
                 share[best] = share[list(cols)].sum()
-        if share[best] >= RIGID_SHARE * share.sum():
+        needed = RIGID_SHARE
+        if axes is not None and share[best] >= SLAB_SHARE * share.sum():
+            start, end, open_end = axes[0][best], axes[1][best], axes[2][best]
+            bone = end - start
+            length2 = bone @ bone
+            t = (points[rows] - start) @ bone / max(length2, 1e-300)
+            inside = (t >= -SLAB_MARGIN) & ((t <= 1 + SLAB_MARGIN) | open_end) & (length2 > 1e-12)
+            if (area[rows] * inside).sum() >= (1 - SLAB_MARGIN) * total[s]:
+                needed = SLAB_SHARE
+        if share[best] >= needed * share.sum():
             w[rows] = 0.0
             w[rows, best] = 1.0
             rigid[rows] = True

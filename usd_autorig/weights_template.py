@@ -58,3 +58,31 @@ def clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents,
         below = points[rows, 1] < starts[b, 1] + t * axis[1]
         target[rows[below], np.nonzero(hit)[1][below]] = col[parents[owner[b]]]
     return target
+
+
+def owner_axes(positions, parents, names, owners):
+    """Each owner's main bone as (start (O, 3), end (O, 3), open (O,) bool: it ends in a leaf, so
+    what lies beyond its end is still its own), for make_rigid's slab test; None without names."""
+    from .template import MAIN_CHILD
+
+    if names is None:
+        return None
+    positions = np.asarray(positions, dtype=np.float64)
+    parents = np.asarray(parents)
+    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    children = {j: [c for c in range(len(parents)) if parents[c] == j] for j in owners}
+    has_child = np.zeros(len(parents), dtype=bool)
+    has_child[parents[parents >= 0]] = True
+    start, end, open_end = [], [], []
+    for j in owners:
+        kids = children[j]
+        if not kids:  # a rigger's leaf bone: no slab
+            start.append(positions[j])
+            end.append(positions[j])
+            open_end.append(False)
+            continue
+        main = next((c for c in kids if leaf[c] == MAIN_CHILD.get(leaf[j])), kids[0])
+        start.append(positions[j])
+        end.append(positions[main])
+        open_end.append(len(kids) == 1 and not has_child[main])
+    return np.array(start), np.array(end), np.array(open_end)
