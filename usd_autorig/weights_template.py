@@ -18,6 +18,9 @@ TRUNK = ("Hips", "Spine", "Spine1", "Spine2", "Neck", "Head")
 HANGING_SHARE = 0.25
 # Template joints that are clavicles (clavicle_owner).
 CLAVICLES = ("LeftShoulder", "RightShoulder")
+# ... and only its outer part, beyond this fraction of its bone from the chest (the top of the shoulder
+# by the arm; the inner part, over the collarbone to the neck, is the chest's in artists' rigs).
+CLAVICLE_INNER = 0.5
 
 
 def trunk_bones(owner, names):
@@ -55,7 +58,7 @@ def clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents,
         rows = np.nonzero(hit)[0]
         axis = ends[b] - starts[b]
         t = np.clip((points[rows] - starts[b]) @ axis / max(axis @ axis, 1e-300), 0.0, 1.0)
-        below = points[rows, 1] < starts[b, 1] + t * axis[1]
+        below = (points[rows, 1] < starts[b, 1] + t * axis[1]) | (t < CLAVICLE_INNER)
         target[rows[below], np.nonzero(hit)[1][below]] = col[parents[owner[b]]]
     return target
 
