@@ -110,7 +110,7 @@ def bone_segments(positions, parents, names=None):
 
 def compute_weights(vertices, faces, positions, parents, names=None, scene: RayScene | None = None,
                     max_influences: int = 4, laplacian: str = "cotan", contacts: bool = False,
-                    rigid: bool = True, clavicle: bool = True, bones: str = "template") -> SkinWeights:
+                    rigid: bool = True, clavicle: bool = True, layers: bool = True, bones: str = "template") -> SkinWeights:
     """Bone-heat skin weights (Baran & Popovic 2007) for every vertex, top ``max_influences`` joints.
 
     ``vertices`` are all bound points (N, 3) and ``faces`` (M, 3) their triangles, in the normalised
@@ -121,7 +121,8 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     ``laplacian``: "cotan" (clamped cotangents) or "robust" (Sharp & Crane 2020).  ``clavicle``: a
     template clavicle heats only the top of the shoulder (clavicle_owner).  ``rigid``: separate shells
     that one bone mostly moves move with it alone (weights_contact.make_rigid).  ``bones``: "template"
-    (bone_segments) or "rigger" for a skeleton we did not make (weights_bones.rigger_bones).  ``contacts``: points
+    (bone_segments) or "rigger" for a skeleton we did not make (weights_bones.rigger_bones).  ``layers``:
+    a loose layer hanging from the trunk (a cape, a hood) is heated by trunk bones only.  ``contacts``: points
     of a shell lying on a larger one take its weights (off by default: benchmarks/weights.py measured
     the seam gap 37 -> 7.7 % of height but agreement 88.3 -> 86.8 %, deformation 0.555 -> 0.629 %).
     """
@@ -155,7 +156,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         normals = _vertex_normals(points, tri, label)
         scene_normals = _scene_normals(scene)
     seg, seg_dist, sight = _nearest_bones(points, normals, starts, ends, scene, scene_normals)
-    trunk = trunk_bones(owner, names)
+    trunk = trunk_bones(owner, names) if layers else np.zeros(0, dtype=np.int64)
     if len(trunk) >= seg.shape[1] and len(tri):
         # A separate shell with no bone inside it (a cape, a hood, hair) hangs from the trunk: its
         # bones are the spine's and the head's, not the thighs' its hem reaches down to.
@@ -365,7 +366,7 @@ def _variant(**fixed):
 
 # The weight methods benchmarks/weights.py --method compares (all with compute_weights' signature).
 METHODS = {
-    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False),  # bone heat as before issue 12
+    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False, layers=False),  # as before issue 12
     "heat-contacts": _variant(contacts=True),
     "heat": compute_weights,
     "robust-heat": _variant(laplacian="robust"),
