@@ -211,7 +211,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         if rigid:
             fixed = make_rigid(points, tri, label, w, rigid_units(names, owners),
                                owner_axes(positions, parents, names, owners),
-                               None if names is None else np.asarray(positions, float)[np.asarray(parents) < 0][0])
+                               _body_joint(positions, owner, names))
         if coupling is not None:
             close_seams(w, *coupling, fixed)
 
@@ -219,6 +219,14 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     # Padding slots (weight 0) point at joint 0 rather than at whatever joint was dropped there.
     indices = np.where(weights > 0, owners[cols], 0).astype(np.int32)
     return SkinWeights(indices[weld], weights[weld])
+
+
+def _body_joint(positions, owner, names):
+    """Where the body is (make_rigid): the joint that owns the most bones (the hips: spine and both
+    legs), not a rigger's root on the floor; None without names (the largest shell is the body)."""
+    if names is None or len(owner) == 0:
+        return None
+    return np.asarray(positions, dtype=np.float64)[np.bincount(owner).argmax()]
 
 
 def _weld(vertices):

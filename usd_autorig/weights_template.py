@@ -79,10 +79,10 @@ def owner_axes(positions, parents, names, owners):
     start, end, open_end = [], [], []
     for j in owners:
         kids = children[j]
-        if not kids:  # a rigger's leaf bone: no slab
+        if not kids:  # a rigger's leaf bone: on from its parent, with no end
             start.append(positions[j])
-            end.append(positions[j])
-            open_end.append(False)
+            end.append(2 * positions[j] - positions[parents[j]] if parents[j] >= 0 else positions[j])
+            open_end.append(True)
             continue
         main = next((c for c in kids if leaf[c] == MAIN_CHILD.get(leaf[j])), kids[0])
         start.append(positions[j])
