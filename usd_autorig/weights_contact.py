@@ -104,32 +104,32 @@ def make_rigid(points, tri, label, w, units=(), axes=None, root=None):
     if root is not None:  # the body is the shell around the root joint (a chibi's head is larger)
         used = np.flatnonzero(np.isin(label, shells))
         body = label[used[np.argmin(np.linalg.norm(points[used] - root, axis=1))]]
-    for s in shells:
-        if s == body:
-            continue
-        rows = np.flatnonzero(label == s)
-        if total[s] <= 0:
-            continue
-        share = (w[rows] * area[rows, None]).sum(axis=0) / total[s]
-        best = int(np.argmax(share))
-        for cols, target in units:
-            if share[list(cols)].sum() >= RIGID_SHARE * share.sum():
-                best = target
-                share = share.copy()
-                share[best] = share[list(cols)].sum()
-        needed = RIGID_SHARE
-        if axes is not None and share[best] >= SLAB_SHARE * share.sum():
-            start, end, open_end = axes[0][best], axes[1][best], axes[2][best]
-            bone = end - start
-            length2 = bone @ bone
-            t = (points[rows] - start) @ bone / max(length2, 1e-300)
-            inside = (t >= -SLAB_MARGIN) & ((t <= 1 + SLAB_MARGIN) | open_end) & (length2 > 1e-12)
-            if (area[rows] * inside).sum() >= (1 - SLAB_MARGIN) * total[s]:
-                needed = SLAB_SHARE
-        if share[best] >= needed * share.sum():
-            w[rows] = 0.0
-            w[rows, best] = 1.0
-            rigid[rows] = True
+    # Per shell (vectorised: a head of hair may be thousands of cards): each owner's share of its area.
+    count = label.max() + 1
+    share = sp.csr_matrix((area, (label, np.arange(len(points)))), shape=(count, len(points))) @ w
+    share = share / np.maximum(total, 1e-300)[:, None]
+    best = share.argmax(axis=1)
+    best_share = share[np.arange(count), best]
+    for cols, target in units:
+        group = share[:, list(cols)].sum(axis=1)
+        take = group >= RIGID_SHARE * share.sum(axis=1)
+        best[take], best_share[take] = target, group[take]
+    needed = np.full(count, RIGID_SHARE)
+    if axes is not None:
+        start, end, open_end = axes[0][best[label]], axes[1][best[label]], axes[2][best[label]]
+        bone = end - start
+        length2 = np.einsum("nk,nk->n", bone, bone)
+        t = np.einsum("nk,nk->n", points - start, bone) / np.maximum(length2, 1e-300)
+        inside = (t >= -SLAB_MARGIN) & ((t <= 1 + SLAB_MARGIN) | open_end) & (length2 > 1e-12)
+        in_slab = np.bincount(label, weights=area * inside, minlength=count) >= (1 - SLAB_MARGIN) * total
+        needed[in_slab] = SLAB_SHARE
+    chosen = (best_share >= needed * share.sum(axis=1)) & (total > 0)
+    chosen[body] = False
+    chosen[np.setdiff1d(np.arange(count), shells)] = False
+    rows = np.flatnonzero(chosen[label])
+    w[rows] = 0.0
+    w[rows, best[label[rows]]] = 1.0
+    rigid[rows] = True
     return rigid
 
 
@@ -185,7 +185,22 @@ def loose_shells(points, tri, label, starts, ends) -> np.ndarray:
     a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
     area = np.bincount(face_shell, weights=np.linalg.norm(np.cross(b - a, c - a), axis=1), minlength=len(out))
     body = int(np.argmax(area))
-    for s in np.unique(face_shell):
+    # Outside a shell's bounding box its winding number is under 1/2 (it lies in a half-space away from
+    # the point), so only shells whose box holds a bone point need the winding test.
+    corner = points[tri].reshape(-1, 3)
+    shell_of = np.repeat(face_shell, 3)
+    lo = np.full((len(out), 3), np.inf)
+    hi = np.full((len(out), 3), -np.inf)
+    np.minimum.at(lo, shell_of, corner)
+    np.maximum.at(hi, shell_of, corner)
+    boxed = np.zeros(len(out), dtype=bool)
+    for chunk in np.array_split(np.arange(len(out)), max(1, len(out) // 512)):  # bounded memory
+        boxed[chunk] = np.all((samples[None] >= lo[chunk, None]) & (samples[None] <= hi[chunk, None]), axis=2).any(axis=1)
+    present = np.zeros(len(out), dtype=bool)
+    present[face_shell] = True
+    out[:] = present & ~boxed
+    out[body] = False
+    for s in np.flatnonzero(present & boxed):
         if s == body:
             continue
         winding = igl.fast_winding_number(points, np.ascontiguousarray(tri[face_shell == s]), samples)
