@@ -95,7 +95,9 @@ def detect_frame(
     centroids, areas = _surface_samples(vertices, faces)
     heights = centroids @ up_vec
     # The extent comes from the vertices themselves: centroids fall short of the soles and the top.
-    vertex_heights = vertices[np.unique(faces)] @ up_vec
+    in_face = np.zeros(len(vertices), dtype=bool)
+    in_face[faces.ravel()] = True  # (np.unique would sort every corner of millions of faces)
+    vertex_heights = vertices[in_face] @ up_vec
     low, high = float(vertex_heights.min()), float(vertex_heights.max())
     height = high - low
     if not np.isfinite(height) or height <= 0:

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pxr import Sdf, Usd
 
-from . import bodymap, frame, joints, read, silhouette, skeleton
+from . import bodymap, frame, joints, proxy, read, silhouette, skeleton
 from .errors import AutoRigError, InputError, NotHumanoidError, RigFailure, UsageError
 from .raycast import RayScene
 
@@ -120,7 +120,9 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
         raise InputError(f"{where}: the character is {metres:.3g} m tall (metersPerUnit {character.meters_per_unit:g}); "
                          "outside 1 mm .. 10 km the file's units must be wrong")
     local = fr.to_local(character.vertices)
-    used = np.unique(shaping)
+    in_shaping = np.zeros(len(local), dtype=bool)
+    in_shaping[shaping.ravel()] = True
+    used = np.flatnonzero(in_shaping)
     lo, hi = local[used].min(axis=0), local[used].max(axis=0)
     if max(hi[0] - lo[0], hi[2] - lo[2]) > MAX_SPREAD:
         raise NotHumanoidError(f"{where}: not a humanoid: the meshes spread {max(hi[0] - lo[0], hi[2] - lo[2]):.3g} "
@@ -129,7 +131,7 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     remap = np.full(len(local), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
     with clock("ray scene"):
-        scene = RayScene(local[used], remap[shaping])
+        scene = RayScene(*proxy.scene_mesh(local[used], remap[shaping]))
     with clock("silhouette and body map"):
         sil = silhouette.frontal_silhouette(scene, lo, hi)
     cut = bmap = placement = None
@@ -157,11 +159,10 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     skel = skeleton.build(world, fr.forward, fr.up)
     skin = None
     if options.weights:
-        from . import weights
-
         with clock("weights"):
-            skin = weights.compute_weights(local, character.faces, placement.positions, skel.parents, skel.names,
-                                           scene=scene, max_influences=options.max_influences)
+            skin = proxy.compute_weights(local, character.faces, placement.positions, skel.parents, skel.names,
+                                         scene=scene, shaping=character.shaping_faces,
+                                         max_influences=options.max_influences)
     diagnostics = {
         "frame": fr.describe(),
         "height": fr.height,

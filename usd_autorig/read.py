@@ -282,6 +282,8 @@ def _read_mesh(prim: Usd.Prim, timecode, xform_cache, source: str) -> MeshPart |
 def triangulate(counts: np.ndarray, indices: np.ndarray) -> np.ndarray:
     """Fan-triangulate polygons given USD's faceVertexCounts / faceVertexIndices (vectorised)."""
     counts = np.asarray(counts, dtype=np.int64)
+    if len(counts) and len(indices) == 3 * len(counts) and (counts == 3).all():
+        return np.asarray(indices, dtype=np.int64).reshape(-1, 3)  # already triangles (a scan)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     per_face = counts - 2
     face_of_tri = np.repeat(np.arange(len(counts)), per_face)
@@ -292,8 +294,16 @@ def triangulate(counts: np.ndarray, indices: np.ndarray) -> np.ndarray:
 
 
 def triangle_areas(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    a, b, c = (vertices[triangles[:, i]] for i in range(3))
-    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    a = vertices[triangles[:, 0]]
+    ab = vertices[triangles[:, 1]] - a
+    ac = vertices[triangles[:, 2]] - a
+    del a
+    # The cross product spelled out: np.cross allocates several temporaries of millions of rows.
+    cross = np.empty_like(ab)
+    cross[:, 0] = ab[:, 1] * ac[:, 2] - ab[:, 2] * ac[:, 1]
+    cross[:, 1] = ab[:, 2] * ac[:, 0] - ab[:, 0] * ac[:, 2]
+    cross[:, 2] = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
+    return 0.5 * np.linalg.norm(cross, axis=1)
 
 
 def _composition_errors(stage: Usd.Stage) -> list:
