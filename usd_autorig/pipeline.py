@@ -113,25 +113,31 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     if not (np.isfinite(mpu) and mpu > 0):
         raise InputError(f"{where}: the stage's metersPerUnit is {mpu:g}, not a positive number of metres")
     clock = _Clock()
+    # The frame and the scene see only the shaping geometry: hidden and proxy parts may lie anywhere.
+    in_shaping = np.zeros(len(character.vertices), dtype=bool)
+    in_shaping[shaping.ravel()] = True
+    used = np.flatnonzero(in_shaping)
+    remap = np.full(len(in_shaping), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    with clock("ray scene"):
+        # Past a scan's density the surface is clustered to a bounded size (proxy.SCENE_TRIANGLES):
+        # the frame's sums and the Embree scene then cost the same at 300k triangles as at 3M.
+        work = proxy.cluster(character.vertices[used], remap[shaping], proxy.SCENE_TRIANGLES)
+    clustered = len(work.faces) != len(shaping)
     with clock("frame"):
-        fr = frame.detect_frame(character.vertices, shaping, character.up_axis, up=up, forward=fwd, where=where)
+        fr = frame.detect_frame(work.points, work.faces, character.up_axis, up=up, forward=fwd, where=where)
     metres = fr.height * character.meters_per_unit
     if not MIN_HEIGHT_M <= metres <= MAX_HEIGHT_M:
         raise InputError(f"{where}: the character is {metres:.3g} m tall (metersPerUnit {character.meters_per_unit:g}); "
                          "outside 1 mm .. 10 km the file's units must be wrong")
     local = fr.to_local(character.vertices)
-    in_shaping = np.zeros(len(local), dtype=bool)
-    in_shaping[shaping.ravel()] = True
-    used = np.flatnonzero(in_shaping)
-    lo, hi = local[used].min(axis=0), local[used].max(axis=0)
+    work_local = fr.to_local(work.points) if clustered else local[used]
+    lo, hi = work_local.min(axis=0), work_local.max(axis=0)
     if max(hi[0] - lo[0], hi[2] - lo[2]) > MAX_SPREAD:
         raise NotHumanoidError(f"{where}: not a humanoid: the meshes spread {max(hi[0] - lo[0], hi[2] - lo[2]):.3g} "
                                f"times the height sideways (a standing character spreads at most {MAX_SPREAD:g})")
-    # The scene holds only the shaping geometry: hidden and proxy parts may lie anywhere.
-    remap = np.full(len(local), -1, dtype=np.int64)
-    remap[used] = np.arange(len(used))
     with clock("ray scene"):
-        scene = RayScene(*proxy.scene_mesh(local[used], remap[shaping]))
+        scene = RayScene(work_local, work.faces)
     with clock("silhouette and body map"):
         sil = silhouette.frontal_silhouette(scene, lo, hi)
     cut = bmap = placement = None
@@ -160,9 +166,12 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     skin = None
     if options.weights:
         with clock("weights"):
+            # Where every face shapes, the scene's clustering is one of the whole mesh: the proxy starts there.
+            whole = clustered and len(used) == len(local) and bool(character.shaping_faces.all())
             skin = proxy.compute_weights(local, character.faces, placement.positions, skel.parents, skel.names,
                                          scene=scene, shaping=character.shaping_faces,
-                                         max_influences=options.max_influences)
+                                         max_influences=options.max_influences,
+                                         clustered=proxy.Reduced(work_local, work.faces, work.vertex_map) if whole else None)
     diagnostics = {
         "frame": fr.describe(),
         "height": fr.height,

@@ -11,12 +11,13 @@ cost grows with the triangle count -- the Embree scene, the skin-weight solve --
   triangle among those around the proxy vertex it collapsed into, so a vertex always takes its
   weights from its own shell.  Below :data:`PROXY_TRIANGLES` the full mesh is solved as it is.
 
-Everything here is deterministic (no threads, no random sampling): the same input gives the same
-bytes.
+Everything here is deterministic (no random sampling; threads only split rows that do not interact):
+the same input gives the same bytes on any number of threads.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +33,8 @@ PREDECIMATE_TRIANGLES = 120_000
 SCENE_TRIANGLES = 250_000
 # A transferred weight below this is dropped before renormalising (as the solve itself does).
 MIN_WEIGHT = 1e-3
+# Threads for the transfer to every vertex (the machine this must be fast on has two cores).
+THREADS = min(2, os.cpu_count() or 1)
 # Rows of the transfer handled at once (bounds the temporaries at a few tens of MB).
 _CHUNK = 1 << 16
 
@@ -45,7 +48,7 @@ class Reduced:
 
 def cluster(vertices: np.ndarray, faces: np.ndarray, max_triangles: int) -> Reduced:
     """Vertex clustering to about ``max_triangles`` triangles (or fewer); the input as it is when it
-    is already small enough.  A cluster's point is the mean of its members; triangles whose corners
+    is already small enough.  A cluster's point is the member nearest the members' mean; triangles whose corners
     fall into fewer than three clusters go, and of triangles over the same three clusters one stays.
     Points in no triangle are clusters of their own kind (mapped, never dropped)."""
     vertices = np.asarray(vertices, dtype=np.float64)
@@ -57,18 +60,30 @@ def cluster(vertices: np.ndarray, faces: np.ndarray, max_triangles: int) -> Redu
     a, b, c = (vertices[sample[:, i]] for i in range(3))
     area = 0.5 * float(np.linalg.norm(np.cross(b - a, c - a), axis=1).sum()) * len(faces) / len(sample)
     del a, b, c
-    # A closed surface cut by cells of side h has about area / h^2 points once clustered, and
-    # twice as many triangles.
-    cell = np.sqrt(2.0 * area / max_triangles) if area > 0 else 1.0
+    # A surface cut by cubes of side h meets about 1.5 area / h^2 of them (the mean cross-section of a
+    # cube across a random plane is 1.5 h^2), and the clustered mesh has twice as many triangles.
+    cell = np.sqrt(3.0 * area / max_triangles) if area > 0 else 1.0
     lo = vertices.min(axis=0)
     grid = np.floor((vertices - lo) / cell).astype(np.int64)
     span = grid.max(axis=0) + 1
-    key = (grid[:, 0] * span[1] + grid[:, 1]) * span[2] + grid[:, 2]
-    cells, vertex_map = np.unique(key, return_inverse=True)
+    if float(np.prod(span.astype(np.float64))) < 2.0**62:
+        key = (grid[:, 0] * span[1] + grid[:, 1]) * span[2] + grid[:, 2]
+        cells, vertex_map = np.unique(key, return_inverse=True)
+    else:  # points strewn far apart (a part lying far away): rows compared whole, slower
+        cells, vertex_map = np.unique(grid, axis=0, return_inverse=True)
     vertex_map = vertex_map.ravel()
     count = np.bincount(vertex_map, minlength=len(cells)).astype(np.float64)
     points = np.stack([np.bincount(vertex_map, weights=vertices[:, i], minlength=len(cells)) for i in range(3)], 1)
     points /= count[:, None]
+    # Each cluster is represented by its member nearest the members' mean, a point of the surface:
+    # the mean itself cuts corners and closes thin gaps, and moved a subdivided CesiumMan's hand by
+    # 0.65 % of its height (0.40 % with a member: the silhouette's pixel steps).
+    gap = vertices - points[vertex_map]
+    order = np.lexsort((np.einsum("ij,ij->i", gap, gap), vertex_map))
+    del gap
+    lead = np.ones(len(order), dtype=bool)
+    lead[1:] = vertex_map[order[1:]] != vertex_map[order[:-1]]
+    points = vertices[order[lead]]
     tri = vertex_map[faces]
     tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])]
     # One triangle per set of three clusters (the first met, with its orientation).
@@ -83,19 +98,18 @@ def cluster(vertices: np.ndarray, faces: np.ndarray, max_triangles: int) -> Redu
     return Reduced(points, tri, vertex_map)
 
 
-def scene_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The mesh the Embree scene is built over: the input, clustered above SCENE_TRIANGLES."""
-    reduced = cluster(vertices, faces, SCENE_TRIANGLES)
-    return reduced.points, reduced.faces
-
-
-def decimate(vertices: np.ndarray, faces: np.ndarray, target: int) -> Reduced:
+def decimate(vertices: np.ndarray, faces: np.ndarray, target: int, clustered: Reduced | None = None) -> Reduced:
     """A proxy of about ``target`` triangles: clustering down to PREDECIMATE_TRIANGLES, then quadric
     edge collapses (``fast-simplification``).  Every input point is mapped to a proxy point of its
-    own shell."""
+    own shell.  ``clustered``: a clustering of this very mesh already made (the ray scene's), to
+    start from."""
     import fast_simplification
 
-    coarse = cluster(vertices, faces, PREDECIMATE_TRIANGLES)
+    if clustered is None:
+        coarse = cluster(vertices, faces, PREDECIMATE_TRIANGLES)
+    else:
+        coarse = cluster(clustered.points, clustered.faces, PREDECIMATE_TRIANGLES)
+        coarse = Reduced(coarse.points, coarse.faces, coarse.vertex_map[clustered.vertex_map])
     if len(coarse.faces) <= target:
         return coarse
     points, _, collapses = fast_simplification.simplify(
@@ -129,12 +143,12 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, target: int) -> Reduced:
 
 
 def compute_weights(vertices, faces, positions, parents, names=None, scene=None, shaping=None,
-                    max_influences: int = 4):
+                    max_influences: int = 4, clustered: Reduced | None = None):
     """``weights.compute_weights`` for any size of mesh: on the mesh itself up to PROXY_TRIANGLES,
     else on a proxy (:func:`decimate`) whose weights every vertex takes by barycentric
     interpolation.  ``scene`` serves the full-mesh solve; a proxy gets a scene of its own over the
     proxy triangles of ``shaping`` faces (bool per face; None: all), so that its points lie on the
-    surface their visibility rays start from."""
+    surface their visibility rays start from.  ``clustered``: see :func:`decimate`."""
     from . import weights
     from .raycast import RayScene
 
@@ -143,7 +157,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene=None,
     if len(faces) <= PROXY_TRIANGLES:
         return weights.compute_weights(vertices, faces, positions, parents, names, scene=scene,
                                        max_influences=max_influences)
-    proxy = decimate(vertices, faces, PROXY_TRIANGLES)
+    proxy = decimate(vertices, faces, PROXY_TRIANGLES, clustered)
     proxy_scene = None
     if scene is not None:
         shaping_points = np.zeros(len(proxy.points), dtype=bool)
@@ -172,7 +186,8 @@ def transfer(vertices, proxy: Reduced, indices, values, k: int):
     n = len(vertices)
     out_idx = np.zeros((n, k), dtype=np.int32)
     out_val = np.zeros((n, k), dtype=np.float32)
-    for lo in range(0, n, _CHUNK):
+
+    def chunk(lo):
         rows = slice(lo, min(n, lo + _CHUNK))
         owner = proxy.vertex_map[rows]
         tri, bary = _nearest_fan_triangle(vertices[rows], proxy.points, proxy.faces, centroid, fan_start, fan, owner)
@@ -180,6 +195,18 @@ def transfer(vertices, proxy: Reduced, indices, values, k: int):
         bary = np.where(tri[:, None] >= 0, bary, np.array([1.0, 0.0, 0.0]))
         weight = np.einsum("mc,mcs->ms", bary, blend[row])
         out_idx[rows], out_val[rows] = _top(joints[row], weight, k)
+
+    starts = range(0, n, _CHUNK)
+    if len(starts) > 1:
+        # Chunks are independent and each writes its own rows: the result is the same on any number
+        # of threads, and numpy lets go of the GIL inside its loops.
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=THREADS) as pool:
+            list(pool.map(chunk, starts))
+    else:
+        for lo in starts:
+            chunk(lo)
     return out_idx, out_val
 
 

@@ -1,0 +1,153 @@
+"""The bounded-size stand-ins of proxy.py: clustering, the decimated weight proxy and the transfer
+back to every vertex, and that rigging a subdivided character gives the original's joints."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from benchmarks import speed
+from usd_autorig import pipeline, proxy, read, weights
+from usd_autorig.raycast import RayScene
+
+
+def _sphere(center, radius, n=40):
+    """A closed UV sphere (poles welded) of about 2 n^2 triangles."""
+    theta = np.linspace(0, np.pi, n + 1)[1:-1]
+    phi = np.linspace(0, 2 * np.pi, 2 * n, endpoint=False)
+    t, p = np.meshgrid(theta, phi, indexing="ij")
+    ring = np.stack([np.sin(t) * np.cos(p), np.cos(t), np.sin(t) * np.sin(p)], -1).reshape(-1, 3)
+    pts = np.concatenate([[[0, 1, 0]], ring, [[0, -1, 0]]]) * radius + center
+    m = 2 * n
+    tris = [(0, 1 + (j + 1) % m, 1 + j) for j in range(m)]
+    for i in range(n - 2):
+        for j in range(m):
+            a, b = 1 + i * m + j, 1 + i * m + (j + 1) % m
+            tris += [(a, b, b + m), (a, b + m, a + m)]
+    last = len(pts) - 1
+    tris += [(last, 1 + (n - 2) * m + j, 1 + (n - 2) * m + (j + 1) % m) for j in range(m)]
+    return pts, np.array(tris)
+
+
+def _dense(skin, joints):
+    out = np.zeros((len(skin.indices), joints))
+    rows = np.repeat(np.arange(len(skin.indices)), skin.indices.shape[1])
+    np.add.at(out, (rows, skin.indices.ravel()), skin.weights.ravel())
+    return out
+
+
+def test_cluster_bounds_size_and_keeps_points_near():
+    pts, tri = _sphere(np.zeros(3), 1.0, n=80)
+    reduced = proxy.cluster(pts, tri, 2000)
+    assert 2000 * 0.7 <= len(reduced.faces) <= 2000 * 1.15
+    cell = np.sqrt(3 * 4 * np.pi / 2000)
+    assert np.linalg.norm(pts - reduced.points[reduced.vertex_map], axis=1).max() <= cell * np.sqrt(3)
+    small = proxy.cluster(pts, tri, len(tri))
+    assert small.points is not None and len(small.faces) == len(tri)  # small enough: as it is
+
+
+def test_decimate_keeps_a_small_shell_apart():
+    big, big_tri = _sphere(np.zeros(3), 1.0, n=60)
+    tiny, tiny_tri = _sphere(np.array([1.2, 0.0, 0.0]), 0.05, n=12)
+    pts = np.concatenate([big, tiny])
+    tri = np.concatenate([big_tri, tiny_tri + len(big)])
+    reduced = proxy.decimate(pts, tri, 600)
+    assert len(reduced.faces) <= 700
+    tiny_rows = np.arange(len(big), len(pts))
+    went = reduced.points[reduced.vertex_map[tiny_rows]]
+    # Every point of the tiny shell went into a proxy point of the tiny shell, none onto the big one.
+    assert np.linalg.norm(went - [1.2, 0.0, 0.0], axis=1).max() < 0.1
+
+
+def test_closest_point_on_triangle_matches_brute_force():
+    rng = np.random.default_rng(3)
+    tri = rng.normal(size=(200, 3, 3))
+    p = rng.normal(size=(200, 3)) * 2
+    bary, d2 = proxy._closest_on_triangles(p, tri)
+    assert np.allclose(bary.sum(axis=1), 1) and (bary >= 0).all()
+    u, v = np.meshgrid(np.linspace(0, 1, 201), np.linspace(0, 1, 201))
+    inside = (u + v) <= 1
+    samples = np.stack([1 - u[inside] - v[inside], u[inside], v[inside]], 1)  # (S, 3)
+    brute = np.einsum("sc,tcx->tsx", samples, tri)
+    best = ((brute - p[:, None]) ** 2).sum(-1).min(axis=1)
+    assert (d2 <= best + 1e-9).all()
+    assert np.allclose(d2, best, atol=1e-3)
+
+
+def test_transfer_rows_normalised_and_independent_of_threads(monkeypatch):
+    pts, tri = _sphere(np.zeros(3), 1.0, n=60)
+    reduced = proxy.decimate(pts, tri, 800)
+    rng = np.random.default_rng(0)
+    k = 4
+    idx = np.stack([rng.permutation(12)[:k] for _ in range(len(reduced.points))]).astype(np.int32)
+    val = rng.random((len(reduced.points), k)).astype(np.float32)
+    val /= val.sum(axis=1, keepdims=True)
+    monkeypatch.setattr(proxy, "_CHUNK", 1000)
+    monkeypatch.setattr(proxy, "THREADS", 1)
+    one = proxy.transfer(pts, reduced, idx, val, k)
+    monkeypatch.setattr(proxy, "THREADS", 2)
+    two = proxy.transfer(pts, reduced, idx, val, k)
+    assert np.array_equal(one[0], two[0]) and np.array_equal(one[1], two[1])
+    assert np.allclose(one[1].sum(axis=1), 1, atol=1e-6)
+    assert (np.diff(one[1], axis=1) <= 0).all()  # sorted descending
+    # A point at a proxy point takes that point's row.
+    at = np.flatnonzero(np.linalg.norm(pts - reduced.points[reduced.vertex_map], axis=1) < 1e-9)
+    for i in at[:20]:
+        row = dict(zip(idx[reduced.vertex_map[i]], val[reduced.vertex_map[i]]))
+        got = dict(zip(one[0][i], one[1][i]))
+        assert all(abs(row.get(j, 0) - w) < 1e-4 for j, w in got.items() if w > 0)
+
+
+@pytest.fixture(scope="module")
+def cesium(shared_assets):
+    source = shared_assets / "CesiumMan.usda"
+    rig = pipeline.rig(read.open_stage(str(source)), pipeline.RigOptions(weights=False))
+    points, tri, up, mpu = speed.welded_mesh(source)
+    return source, rig, points, tri, up, mpu
+
+
+@pytest.mark.shared
+def test_proxy_weights_agree_with_the_full_solve(cesium):
+    _, rig, points, tri, _, _ = cesium
+    dense_points, dense_tri = speed.subdivide(points, tri, 3)  # 42k triangles
+    assert len(dense_tri) > proxy.PROXY_TRIANGLES
+    local = rig.frame.to_local(dense_points)
+    positions = rig.frame.to_local(rig.skeleton.positions)
+    scene = RayScene(local, dense_tri)
+    args = (local, dense_tri, positions, rig.skeleton.parents, rig.skeleton.names)
+    full = weights.compute_weights(*args, scene=scene)
+    near = proxy.compute_weights(*args, scene=scene)
+    joints = len(rig.skeleton.names)
+    a, b = _dense(full, joints), _dense(near, joints)
+    assert np.allclose(b.sum(axis=1), 1, atol=1e-5)  # every vertex weighted, rows normalised
+    assert (a.argmax(axis=1) == b.argmax(axis=1)).mean() > 0.95
+    assert np.minimum(a, b).sum(axis=1).mean() > 0.9
+
+
+@pytest.mark.shared
+def test_subdivided_character_keeps_its_joints(cesium, tmp_path):
+    """Subdivided 4x (19k triangles): the full scene, the weights on a proxy."""
+    _, rig, points, tri, up, mpu = cesium
+    dense_points, dense_tri = speed.subdivide(points, tri, 2)
+    assert len(dense_tri) > proxy.PROXY_TRIANGLES
+    path = tmp_path / "cesium_x4.usdc"
+    speed.write_mesh(path, dense_points, dense_tri, up, mpu)
+    dense = pipeline.rig(read.open_stage(str(path)))
+    offset = np.linalg.norm(dense.skeleton.positions - rig.skeleton.positions, axis=1) / rig.frame.height
+    assert offset.max() < 0.005, dict(zip(rig.skeleton.names, np.round(offset * 100, 3)))
+    assert len(dense.weights.indices) == len(dense_points)
+    assert np.allclose(dense.weights.weights.sum(axis=1), 1, atol=1e-5)
+
+
+@pytest.mark.shared
+def test_clustered_scene_keeps_the_joints(cesium, tmp_path, monkeypatch):
+    """Subdivided 36x (168k triangles) with the scene clustered to 100k: cells of about 0.4 % of
+    the height, coarser than the 250k of a real run at 1M triangles and more."""
+    _, rig, points, tri, up, mpu = cesium
+    dense_points, dense_tri = speed.subdivide(points, tri, 6)
+    path = tmp_path / "cesium_x36.usdc"
+    speed.write_mesh(path, dense_points, dense_tri, up, mpu)
+    monkeypatch.setattr(proxy, "SCENE_TRIANGLES", 100_000)
+    dense = pipeline.rig(read.open_stage(str(path)), pipeline.RigOptions(weights=False))
+    offset = np.linalg.norm(dense.skeleton.positions - rig.skeleton.positions, axis=1) / rig.frame.height
+    assert offset.max() < 0.005, dict(zip(rig.skeleton.names, np.round(offset * 100, 3)))
