@@ -12,7 +12,8 @@ $TMPDIR/usd-autorig-speed), keyed by a hash of the source file and n.
 Each file (and each shared character, unless ``--no-shared``) is rigged ``--runs`` times as a child
 process doing exactly what the ``usdautorig`` entry point does (plus recording the stage timings of
 ``pipeline.Rig.timings``); printed: the median wall time of the whole process, its peak RSS (the
-child's ru_maxrss), the median seconds per stage, and the growth exponent of time against triangle
+child's ru_maxrss), its CPU seconds (user + system, both threads; on a shared machine the wall
+time also holds the waits for a core), the median seconds per stage, and the growth exponent of time against triangle
 count between the subdivided sizes (least squares on log-log, and between the first and last size
 at or above 300k).  Also printed: how far the subdivided character's joints lie from the original's
 (percent of height; the issue allows 0.5).
@@ -184,7 +185,8 @@ def run_once(path: Path, out_dir: Path) -> dict:
     if child.returncode != 0:
         return {"error": f"exit {child.returncode}: {err.splitlines()[-1] if err else ''}"}
     stages = json.loads(timings_file.read_text())[0] if timings_file.exists() else {}
-    return {"seconds": wall, "rss": usage.ru_maxrss * 1024, "stages": stages, "output": str(out)}
+    return {"seconds": wall, "cpu": usage.ru_utime + usage.ru_stime, "rss": usage.ru_maxrss * 1024,
+            "stages": stages, "output": str(out)}
 
 
 def measure(path: Path, runs: int, out_dir: Path) -> dict:
@@ -195,6 +197,7 @@ def measure(path: Path, runs: int, out_dir: Path) -> dict:
     names = list(results[0]["stages"])
     return {
         "seconds": statistics.median(r["seconds"] for r in results),
+        "cpu": statistics.median(r["cpu"] for r in results),
         "rss": max(r["rss"] for r in results),
         "stages": {k: statistics.median(r["stages"].get(k, 0.0) for r in results) for k in names},
         "runs": [r["seconds"] for r in results],
@@ -221,10 +224,10 @@ _STAGE_SHORT = {"read": "read", "frame": "frame", "ray scene": "scene", "silhoue
 
 def _row(name, triangles, m):
     if "error" in m:
-        return f"{name:<34} {triangles:>9}  FAILED {m['error']}"
+        return f"{name:<28} {triangles:>9}  FAILED {m['error']}"
     stages = "  ".join(f"{_STAGE_SHORT.get(k, k)} {v:.2f}" for k, v in m["stages"].items())
     runs = "/".join(f"{s:.2f}" for s in m["runs"])
-    return f"{name:<34} {triangles:>9} {m['seconds']:7.2f} {m['rss'] / 1e9:6.2f}  ({runs})  {stages}"
+    return f"{name:<28} {triangles:>9} {m['seconds']:7.2f} {m['cpu']:6.2f} {m['rss'] / 1e9:6.2f}  ({runs})  {stages}"
 
 
 def growth_exponent(points) -> tuple[float | None, float | None]:
@@ -263,7 +266,7 @@ def main(argv=None) -> int:
     load = os.getloadavg()
     print(f"usdautorig IN OUT.usdc as a whole process, median of {runs}; {os.cpu_count()} CPUs, "
           f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at start")
-    print(f"{'input':<34} {'triangles':>9} {'seconds':>7} {'RSS GB':>6}  (runs)  seconds per stage")
+    print(f"{'input':<28} {'triangles':>9} {'seconds':>7} {'CPU s':>6} {'RSS GB':>6}  (runs)  seconds per stage")
     report = {"runs": runs, "load_at_start": load, "shared": {}, "subdivided": {}}
     failed = 0
     with tempfile.TemporaryDirectory(prefix="usd-autorig-speed-out-") as out:
@@ -292,10 +295,11 @@ def main(argv=None) -> int:
     if fit is not None:
         print(f"growth exponent of time vs triangles, sizes >= 300k: {fit:.3f} (fit), {ends:.3f} (first to last)")
         report["growth_exponent"] = {"fit": fit, "ends": ends}
-    if files:
-        offset, joint = joint_offset(source, files[0])
-        print(f"joints of {files[0].name} vs the original: largest offset {offset:.3f} % of height ({joint})")
-        report["joint_offset_percent"] = offset
+    report["joint_offset_percent"] = {}
+    for path in files:
+        offset, joint = joint_offset(source, path)
+        print(f"joints of {path.name} vs the original: largest offset {offset:.3f} % of height ({joint})")
+        report["joint_offset_percent"][path.name] = offset
     load = os.getloadavg()
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at end")
     if args.json:

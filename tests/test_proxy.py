@@ -46,6 +46,20 @@ def test_cluster_bounds_size_and_keeps_points_near():
     assert small.points is not None and len(small.faces) == len(tri)  # small enough: as it is
 
 
+def test_cluster_never_joins_two_shells():
+    """A sleeve 0.2 % outside an arm, far closer than a cell: each keeps its own points."""
+    inner, inner_tri = _sphere(np.zeros(3), 1.0, n=80)
+    outer, outer_tri = _sphere(np.zeros(3), 1.002, n=80)
+    pts = np.concatenate([inner, outer])
+    tri = np.concatenate([inner_tri, outer_tri + len(inner)])
+    reduced = proxy.cluster(pts, tri, 4000)
+    radius = np.linalg.norm(reduced.points[reduced.vertex_map], axis=1)
+    assert np.allclose(radius[: len(inner)], 1.0) and np.allclose(radius[len(inner):], 1.002)
+    # and no triangle spans the two
+    corner_radius = np.linalg.norm(reduced.points[reduced.faces], axis=2)
+    assert (np.ptp(corner_radius, axis=1) < 1e-3).all()
+
+
 def test_decimate_keeps_a_small_shell_apart():
     big, big_tri = _sphere(np.zeros(3), 1.0, n=60)
     tiny, tiny_tri = _sphere(np.array([1.2, 0.0, 0.0]), 0.05, n=12)

@@ -10,9 +10,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pxr import Sdf, Usd
 
-from . import bodymap, frame, joints, proxy, read, silhouette, skeleton
+from . import frame, read, skeleton
 from .errors import AutoRigError, InputError, NotHumanoidError, RigFailure, UsageError
-from .raycast import RayScene
 
 
 @dataclass(frozen=True)
@@ -103,6 +102,11 @@ def _guarded(character: read.CharacterMesh, options: RigOptions) -> Rig:
 
 
 def _rig_character(character: read.CharacterMesh, options: RigOptions, where: str) -> Rig:
+    # Imported here, not above: they bring scipy.ndimage, scikit-image and Embree (about a second),
+    # and a missing or broken input must be answered before any of that.
+    from . import bodymap, joints, proxy, silhouette
+    from .raycast import RayScene
+
     shaping = character.faces[character.shaping_faces]
     up = frame.parse_axis(options.up, "up")
     fwd = frame.parse_axis(options.forward, "forward")

@@ -27,7 +27,7 @@ import numpy as np
 PROXY_TRIANGLES = 10_000
 # Proxy decimation goes through a clustering of about this many triangles first (quadric edge
 # collapse costs about 3 us a triangle: run on millions it would cost more than the solve it saves).
-PREDECIMATE_TRIANGLES = 120_000
+PREDECIMATE_TRIANGLES = 40_000
 # The Embree scene holds at most about this many triangles (a cell then measures about 0.2 % of the
 # height on a human; the silhouette grid and the slices' rays resolve far coarser than that).
 SCENE_TRIANGLES = 250_000
@@ -72,6 +72,12 @@ def cluster(vertices: np.ndarray, faces: np.ndarray, max_triangles: int) -> Redu
     else:  # points strewn far apart (a part lying far away): rows compared whole, slower
         cells, vertex_map = np.unique(grid, axis=0, return_inverse=True)
     vertex_map = vertex_map.ravel()
+    # A cell never joins two shells (a sleeve over an arm, a part of a character made of pieces):
+    # the weights of separate shells are solved apart, and a proxy must keep them so.
+    shell = shells(vertices, faces)
+    if shell.max() > 0:
+        cells, vertex_map = np.unique(vertex_map * (int(shell.max()) + 1) + shell, return_inverse=True)
+        vertex_map = vertex_map.ravel()
     count = np.bincount(vertex_map, minlength=len(cells)).astype(np.float64)
     points = np.stack([np.bincount(vertex_map, weights=vertices[:, i], minlength=len(cells)) for i in range(3)], 1)
     points /= count[:, None]
@@ -96,6 +102,26 @@ def cluster(vertices: np.ndarray, faces: np.ndarray, max_triangles: int) -> Redu
         _, first = np.unique(corners, axis=0, return_index=True)
     tri = tri[np.sort(first)]
     return Reduced(points, tri, vertex_map)
+
+
+def shells(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """The connected piece of surface each point belongs to (points at the same place are one, as
+    the weights' own weld makes them: a UV seam does not cut a shell); a point in no face is a shell
+    of its own."""
+    lo = vertices.min(axis=0)
+    extent = float(np.ptp(vertices, axis=0).max()) or 1.0
+    # 2^20 steps of the extent on each axis (about 1e-6: the weights weld at 1e-7 of the height)
+    q = np.minimum(np.floor((vertices - lo) * ((1 << 20) / extent)), (1 << 20) - 1).astype(np.int64)
+    _, weld = np.unique((q[:, 0] << 42) | (q[:, 1] << 21) | q[:, 2], return_inverse=True)
+    weld = weld.ravel()
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = int(weld.max()) + 1
+    tri = weld[faces]
+    edges = np.concatenate([tri[:, :2], tri[:, 1:]])
+    graph = coo_matrix((np.ones(len(edges), dtype=np.int8), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)[1][weld].astype(np.int64)
 
 
 def decimate(vertices: np.ndarray, faces: np.ndarray, target: int, clustered: Reduced | None = None) -> Reduced:
