@@ -78,18 +78,20 @@ def cluster(vertices: np.ndarray, faces: np.ndarray, max_triangles: int) -> Redu
     if shell.max() > 0:
         cells, vertex_map = np.unique(vertex_map * (int(shell.max()) + 1) + shell, return_inverse=True)
         vertex_map = vertex_map.ravel()
+    # Each cluster is represented by its member nearest the members' mean (the first such), a point
+    # of the surface: the mean itself cuts corners and closes thin gaps, and moved a subdivided
+    # CesiumMan's hand by 0.65 % of its height (0.40 % with this member; 0.64 % with the first).
     count = np.bincount(vertex_map, minlength=len(cells)).astype(np.float64)
-    points = np.stack([np.bincount(vertex_map, weights=vertices[:, i], minlength=len(cells)) for i in range(3)], 1)
-    points /= count[:, None]
-    # Each cluster is represented by its member nearest the members' mean, a point of the surface:
-    # the mean itself cuts corners and closes thin gaps, and moved a subdivided CesiumMan's hand by
-    # 0.65 % of its height (0.40 % with a member: the silhouette's pixel steps).
-    gap = vertices - points[vertex_map]
-    order = np.lexsort((np.einsum("ij,ij->i", gap, gap), vertex_map))
-    del gap
-    lead = np.ones(len(order), dtype=bool)
-    lead[1:] = vertex_map[order[1:]] != vertex_map[order[:-1]]
-    points = vertices[order[lead]]
+    mean = np.stack([np.bincount(vertex_map, weights=vertices[:, i], minlength=len(cells)) for i in range(3)], 1)
+    mean /= count[:, None]
+    gap = vertices - mean[vertex_map]
+    gap = np.einsum("ij,ij->i", gap, gap)
+    least = np.full(len(cells), np.inf)
+    np.minimum.at(least, vertex_map, gap)
+    nearest = np.flatnonzero(gap <= least[vertex_map])
+    first = np.full(len(cells), len(vertices), dtype=np.int64)
+    np.minimum.at(first, vertex_map[nearest], nearest)
+    points = vertices[first]
     tri = vertex_map[faces]
     tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])]
     # One triangle per set of three clusters (the first met, with its orientation).
@@ -120,6 +122,7 @@ def shells(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     n = int(weld.max()) + 1
     tri = weld[faces]
     edges = np.concatenate([tri[:, :2], tri[:, 1:]])
+    edges = edges.astype(np.int32) if n < 2**31 else edges  # a third faster to build and to walk
     graph = coo_matrix((np.ones(len(edges), dtype=np.int8), (edges[:, 0], edges[:, 1])), shape=(n, n))
     return connected_components(graph, directed=False)[1][weld].astype(np.int64)
 
@@ -207,8 +210,7 @@ def transfer(vertices, proxy: Reduced, indices, values, k: int):
     # the points whose proxy point lies in no triangle).
     table = np.concatenate([proxy.faces, np.repeat(np.arange(points_n)[:, None], 3, axis=1)])
     joints, blend = _triangle_joints(table, indices, values)
-    fan_start, fan = _fans(points_n, proxy.faces)
-    centroid = proxy.points[proxy.faces].mean(axis=1)
+    fan_tri, fan_centroid = _fans(proxy.points, proxy.faces)
     n = len(vertices)
     out_idx = np.zeros((n, k), dtype=np.int32)
     out_val = np.zeros((n, k), dtype=np.float32)
@@ -216,14 +218,14 @@ def transfer(vertices, proxy: Reduced, indices, values, k: int):
     def chunk(lo):
         rows = slice(lo, min(n, lo + _CHUNK))
         owner = proxy.vertex_map[rows]
-        tri, bary = _nearest_fan_triangle(vertices[rows], proxy.points, proxy.faces, centroid, fan_start, fan, owner)
+        tri, bary = _nearest_fan_triangle(vertices[rows], proxy.points, proxy.faces, fan_tri, fan_centroid, owner)
         row = np.where(tri >= 0, tri, len(proxy.faces) + owner)
         bary = np.where(tri[:, None] >= 0, bary, np.array([1.0, 0.0, 0.0]))
         weight = np.einsum("mc,mcs->ms", bary, blend[row])
         out_idx[rows], out_val[rows] = _top(joints[row], weight, k)
 
     starts = range(0, n, _CHUNK)
-    if len(starts) > 1:
+    if len(starts) > 1 and THREADS > 1:
         # Chunks are independent and each writes its own rows: the result is the same on any number
         # of threads, and numpy lets go of the GIL inside its loops.
         from concurrent.futures import ThreadPoolExecutor
@@ -281,37 +283,29 @@ def _top(joint, weight, k):
     return joint.astype(np.int32), weight.astype(np.float32)
 
 
-def _fans(point_count, faces):
-    """CSR of the triangles around each point: triangles of point p are fan[fan_start[p]:fan_start[p+1]]."""
+def _fans(points, faces):
+    """The triangles around each proxy point, padded to the widest fan: (P, W) triangle indices (-1
+    for padding) and their centroids (P, W, 3) float32 (padding far away, never nearest)."""
     corner_point = faces.ravel()
     order = np.argsort(corner_point, kind="stable")
-    fan = order // 3
-    fan_start = np.concatenate([[0], np.cumsum(np.bincount(corner_point, minlength=point_count))])
-    return fan_start, fan
+    size = np.bincount(corner_point, minlength=len(points))
+    width = max(1, int(size.max()) if len(size) else 1)
+    slot = np.arange(len(order)) - np.repeat(np.cumsum(size) - size, size)
+    fan_tri = np.full((len(points), width), -1, dtype=np.int64)
+    fan_tri[corner_point[order], slot] = order // 3
+    centroid = points[faces].mean(axis=1).astype(np.float32)
+    fan_centroid = np.where((fan_tri >= 0)[..., None], centroid[np.maximum(fan_tri, 0)], np.float32(1e30))
+    return fan_tri, fan_centroid.astype(np.float32)
 
 
-def _nearest_fan_triangle(points, proxy_points, faces, centroid, fan_start, fan, owner):
+def _nearest_fan_triangle(points, proxy_points, faces, fan_tri, fan_centroid, owner):
     """For each point, the triangle of its owner's fan whose centroid is nearest to it (the fan is
     a handful of triangles about as large as their distance to the point: the centroid picks the
-    one the point lies over), and the barycentric coordinates of the point of that triangle
-    nearest to it; -1 where the owner is in no triangle."""
-    size = fan_start[owner + 1] - fan_start[owner]
-    has = size > 0
-    pair_point = np.repeat(np.arange(len(points)), size)  # pairs grouped by point, fan order within
-    first = (np.cumsum(size) - size)[has]
-    offset = np.arange(len(pair_point)) - np.repeat(np.cumsum(size) - size, size)
-    pair_tri = fan[fan_start[owner][pair_point] + offset]
-    gap = centroid[pair_tri] - points[pair_point]
-    d = np.einsum("ij,ij->i", gap, gap)
-    # Per point, the first pair of least distance (no sort: the pairs are grouped by point).
-    least = np.minimum.reduceat(d, first) if len(first) else np.zeros(0)
-    pick = np.zeros(len(points))
-    pick[has] = least
-    at_least = np.flatnonzero(d <= pick[pair_point])
-    lead = np.ones(len(at_least), dtype=bool)
-    lead[1:] = pair_point[at_least[1:]] != pair_point[at_least[:-1]]
-    best_tri = np.full(len(points), -1, dtype=np.int64)
-    best_tri[pair_point[at_least[lead]]] = pair_tri[at_least[lead]]
+    one the point lies over; ties: the first in the fan), and the barycentric coordinates of the
+    point of that triangle nearest to it; -1 where the owner is in no triangle."""
+    gap = fan_centroid[owner] - points.astype(np.float32)[:, None, :]  # (m, W, 3); padding at +inf
+    slot = np.argmin(np.einsum("mwc,mwc->mw", gap, gap), axis=1)
+    best_tri = fan_tri[owner, slot]
     bary = np.zeros((len(points), 3))
     found = best_tri >= 0
     bary[found] = _closest_on_triangles(points[found], proxy_points[faces[best_tri[found]]])[0]
