@@ -127,7 +127,7 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
         # Past a scan's density the surface is clustered to a bounded size (proxy.SCENE_TRIANGLES):
         # the frame's sums and the Embree scene then cost the same at 300k triangles as at 3M.
         work = proxy.cluster(character.vertices[used], remap[shaping], proxy.SCENE_TRIANGLES)
-    clustered = len(work.faces) != len(shaping)
+    clustered = len(shaping) > proxy.SCENE_TRIANGLES
     with clock("frame"):
         fr = frame.detect_frame(work.points, work.faces, character.up_axis, up=up, forward=fwd, where=where)
     metres = fr.height * character.meters_per_unit
