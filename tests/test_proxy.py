@@ -165,3 +165,29 @@ def test_clustered_scene_keeps_the_joints(cesium, tmp_path, monkeypatch):
     dense = pipeline.rig(read.open_stage(str(path)), pipeline.RigOptions(weights=False))
     offset = np.linalg.norm(dense.skeleton.positions - rig.skeleton.positions, axis=1) / rig.frame.height
     assert offset.max() < 0.005, dict(zip(rig.skeleton.names, np.round(offset * 100, 3)))
+
+
+@pytest.mark.shared
+def test_hidden_part_far_away_is_weighted_too(cesium, tmp_path, monkeypatch):
+    """A dense body with an invisible part lying far off (a guide mesh): the scene is clustered from
+    the visible body alone, the weights' proxy from every face, and every point of both is weighted."""
+    from pxr import Usd, UsdGeom
+
+    _, rig, points, tri, up, mpu = cesium
+    dense_points, dense_tri = speed.subdivide(points, tri, 2)
+    path = tmp_path / "cesium_hidden.usdc"
+    speed.write_mesh(path, dense_points, dense_tri, up, mpu)
+    stage = Usd.Stage.Open(str(path))
+    guide = UsdGeom.Mesh.Define(stage, "/Character/Guide")
+    far = float(np.ptp(dense_points, axis=0).max()) * 1e6
+    guide.CreatePointsAttr([(far, 0, 0), (far + 1, 0, 0), (far, 1, 0), (far, 0, 1)])
+    guide.CreateFaceVertexCountsAttr([3, 3, 3, 3])
+    guide.CreateFaceVertexIndicesAttr([0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3])
+    UsdGeom.Imageable(guide).MakeInvisible()
+    stage.GetRootLayer().Save()
+    monkeypatch.setattr(proxy, "SCENE_TRIANGLES", 15_000)
+    dense = pipeline.rig(read.open_stage(str(path)))
+    assert len(dense.weights.indices) == len(dense_points) + 4
+    assert np.allclose(dense.weights.weights.sum(axis=1), 1, atol=1e-5)
+    offset = np.linalg.norm(dense.skeleton.positions - rig.skeleton.positions, axis=1) / rig.frame.height
+    assert offset.max() < 0.02  # a scene clustered this coarsely (15k of 19k) still finds the joints
