@@ -10,9 +10,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pxr import Sdf, Usd
 
-from . import bodymap, frame, joints, read, silhouette, skeleton
+from . import frame, read, skeleton
 from .errors import AutoRigError, InputError, NotHumanoidError, RigFailure, UsageError
-from .raycast import RayScene
 
 
 @dataclass(frozen=True)
@@ -110,6 +109,11 @@ def _guarded(character: read.CharacterMesh, options: RigOptions, given=None) -> 
 
 
 def _rig_character(character: read.CharacterMesh, options: RigOptions, where: str, given=None) -> Rig:
+    # Imported here, not above: they bring scipy.ndimage, scikit-image and Embree (about a second),
+    # and a missing or broken input must be answered before any of that.
+    from . import bodymap, joints, proxy, silhouette
+    from .raycast import RayScene
+
     shaping = character.faces[character.shaping_faces]
     up = frame.parse_axis(options.up, "up")
     fwd = frame.parse_axis(options.forward, "forward")
@@ -120,23 +124,31 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     if not (np.isfinite(mpu) and mpu > 0):
         raise InputError(f"{where}: the stage's metersPerUnit is {mpu:g}, not a positive number of metres")
     clock = _Clock()
+    # The frame and the scene see only the shaping geometry: hidden and proxy parts may lie anywhere.
+    in_shaping = np.zeros(len(character.vertices), dtype=bool)
+    in_shaping[shaping.ravel()] = True
+    used = np.flatnonzero(in_shaping)
+    remap = np.full(len(in_shaping), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    with clock("ray scene"):
+        # Past a scan's density the surface is clustered to a bounded size (proxy.SCENE_TRIANGLES):
+        # the frame's sums and the Embree scene then cost the same at 300k triangles as at 3M.
+        work = proxy.cluster(character.vertices[used], remap[shaping], proxy.SCENE_TRIANGLES)
+    clustered = len(shaping) > proxy.SCENE_TRIANGLES
     with clock("frame"):
-        fr = frame.detect_frame(character.vertices, shaping, character.up_axis, up=up, forward=fwd, where=where)
+        fr = frame.detect_frame(work.points, work.faces, character.up_axis, up=up, forward=fwd, where=where)
     metres = fr.height * character.meters_per_unit
     if not MIN_HEIGHT_M <= metres <= MAX_HEIGHT_M:
         raise InputError(f"{where}: the character is {metres:.3g} m tall (metersPerUnit {character.meters_per_unit:g}); "
                          "outside 1 mm .. 10 km the file's units must be wrong")
     local = fr.to_local(character.vertices)
-    used = np.unique(shaping)
-    lo, hi = local[used].min(axis=0), local[used].max(axis=0)
+    work_local = fr.to_local(work.points) if clustered else local[used]
+    lo, hi = work_local.min(axis=0), work_local.max(axis=0)
     if max(hi[0] - lo[0], hi[2] - lo[2]) > MAX_SPREAD:
         raise NotHumanoidError(f"{where}: not a humanoid: the meshes spread {max(hi[0] - lo[0], hi[2] - lo[2]):.3g} "
                                f"times the height sideways (a standing character spreads at most {MAX_SPREAD:g})")
-    # The scene holds only the shaping geometry: hidden and proxy parts may lie anywhere.
-    remap = np.full(len(local), -1, dtype=np.int64)
-    remap[used] = np.arange(len(used))
     with clock("ray scene"):
-        scene = RayScene(local[used], remap[shaping])
+        scene = RayScene(work_local, work.faces)
     if given is not None:
         return _skin_given(character, fr, local, scene, given, options, clock)
     with clock("silhouette and body map"):
@@ -166,11 +178,13 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     skel = skeleton.build(world, fr.forward, fr.up)
     skin = None
     if options.weights:
-        from . import weights
-
         with clock("weights"):
-            skin = weights.compute_weights(local, character.faces, placement.positions, skel.parents, skel.names,
-                                           scene=scene, max_influences=options.max_influences)
+            # Where every face shapes, the scene's clustering is one of the whole mesh: the proxy starts there.
+            whole = clustered and len(used) == len(local) and bool(character.shaping_faces.all())
+            skin = proxy.compute_weights(local, character.faces, placement.positions, skel.parents, skel.names,
+                                         scene=scene, shaping=character.shaping_faces,
+                                         max_influences=options.max_influences,
+                                         clustered=proxy.Reduced(work_local, work.faces, work.vertex_map) if whole else None)
     diagnostics = {
         "frame": fr.describe(),
         "height": fr.height,
@@ -185,15 +199,15 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
 
 def _skin_given(character, fr, local, scene, given, options: RigOptions, clock) -> Rig:
     """--skin-only: weights for the Skeleton on the stage (given.GivenSkeleton), kept as it is."""
-    from . import weights
+    from . import proxy
 
     skel = given.skeleton
     skin = None
     if options.weights:
         with clock("weights"):
-            skin = weights.compute_weights(local, character.faces, fr.to_local(skel.positions), skel.parents,
-                                           skel.names, scene=scene, max_influences=options.max_influences,
-                                           bones="rigger")
+            skin = proxy.compute_weights(local, character.faces, fr.to_local(skel.positions), skel.parents,
+                                         skel.names, scene=scene, shaping=character.shaping_faces,
+                                         max_influences=options.max_influences, bones="rigger")
     return Rig(character=character, frame=fr, skeleton=skel, weights=skin,
                diagnostics={"frame": fr.describe(), "height": fr.height, "skeleton": given.path},
                timings=clock.seconds)
