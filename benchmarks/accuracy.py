@@ -29,6 +29,7 @@ import sys
 import time
 import traceback
 from dataclasses import dataclass
+from types import SimpleNamespace
 from pathlib import Path
 from typing import Callable
 
@@ -44,6 +45,9 @@ from benchmarks import common  # noqa: E402
 
 # Detected forward within this angle of the artist's counts as agreeing.
 FORWARD_AGREES_DEG = 30.0
+# A skeleton refused by the checks whose every scored joint lies within this (% of height) of the
+# artist's was a good rig refused: a false alarm.  (The bar for a rig: within 10 %.)
+REFUSED_GOOD_PCT = 10.0
 
 SHORT = {
     "hips": "hips", "neck": "neck", "head": "head",
@@ -185,7 +189,17 @@ def evaluate(asset: common.Asset, predictor: Callable, runs: int = 1) -> dict:
             times.append(elapsed)
             prediction = prediction or pred
     except AutoRigError as exc:
-        return {**row, "status": "failed", "error": f"{type(exc).__name__}: {exc}", "times_s": times}
+        row = {**row, "status": "failed", "error": f"{type(exc).__name__}: {exc}", "times_s": times}
+        refused = getattr(exc, "refused_skeleton", None)
+        if refused is not None:
+            # Refused by the skeleton checks: how wrong was the skeleton they kept from being
+            # written?  (A refused skeleton within REFUSED_GOOD_PCT of the artist's everywhere is a
+            # false alarm.)
+            score = score_character(joints, predicted_roles(SimpleNamespace(skeleton=refused)))
+            row.update(refused_errors=score["errors"], refused_mean=score["mean"],
+                       refused_worst_role=score["worst_role"], refused_worst_error=score["worst_error"],
+                       false_alarm=bool(score["worst_error"] < REFUSED_GOOD_PCT))
+        return row
     except Exception as exc:  # noqa: BLE001 - a bug in the rigger must not stop the benchmark
         print(f"--- {asset.name}: crashed ---", file=sys.stderr)
         traceback.print_exc(file=sys.stderr)
@@ -233,6 +247,9 @@ def summarise(rows: list[dict]) -> dict:
         "forward_agreed": int(sum(fwd)),
         "forward_checked": len(fwd),
         "median_time_s": float(np.median([r["time_s"] for r in ok])) if ok else None,
+        # Refused by the skeleton checks, each with how far off the refused skeleton was.
+        "refused_by_checks": {r["name"]: r["refused_worst_error"] for r in rows if "refused_worst_error" in r},
+        "false_alarms": [r["name"] for r in rows if r.get("false_alarm")],
     }
 
 
@@ -273,6 +290,11 @@ def print_table(rows: list[dict], summaries: dict[str, dict], out=None) -> None:
     failed = [r for r in rows if r["status"] != "ok"]
     for r in failed:
         print(f"{r['status'].upper()} {r['name']}: {r['error']}", file=out)
+        if "refused_worst_error" in r:
+            verdict = "FALSE ALARM" if r["false_alarm"] else "a wrong rig refused"
+            print(f"  refused skeleton: mean {_fmt(r['refused_mean'], '.2f')}%, worst "
+                  f"{SHORT.get(r['refused_worst_role'], r['refused_worst_role'])} {_fmt(r['refused_worst_error'])}%: {verdict}",
+                  file=out)
 
 
 def run(assets: list[common.Asset], predictor: str = "rig", runs: int = 1) -> tuple[list[dict], dict[str, dict]]:

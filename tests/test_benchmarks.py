@@ -254,15 +254,35 @@ def test_variant_cache_reuses_by_content(shared_dir, tmp_path):
 def test_issue_3_figures_on_the_characters_and_their_lowered_arm_variants(shared_dir, tmp_path):
     """The acceptance of issue 3, as the benchmark measures it: every shared character and every
     lowered-arm variant rigged, facing the right way, the mean of their mean core-joint errors at
-    most 4 % of height and none above 10 %."""
+    most 4 % of height and none above 10 % -- but for the rigs the skeleton checks refuse (issue 9:
+    never a wrong rig with exit 0), each of which must have been a wrong rig (a joint 10 % of height
+    or more from the artist's): no false alarm."""
     out = tmp_path / "acc.json"
-    assert accuracy.main(["--variants", "--json", str(out)]) == 0
-    summary = json.loads(out.read_text())["summary"]["all"]
+    accuracy.main(["--variants", "--json", str(out)])
+    data = json.loads(out.read_text())
+    summary = data["summary"]["all"]
     assert summary["characters"] == 52
-    assert summary["failed"] == 0, summary["failed_names"]
-    assert summary["forward_agreed"] == summary["forward_checked"] == 52
+    refused = summary["refused_by_checks"]
+    assert summary["false_alarms"] == [], {n: refused[n] for n in summary["false_alarms"]}
+    assert set(summary["failed_names"]) == set(refused), "only the skeleton checks may refuse one"
+    # At most a few: the checks refusing everything would pass the line above.
+    assert len(refused) <= 3, refused
+    assert summary["forward_agreed"] == summary["forward_checked"] == 52 - len(refused)
     assert summary["mean"] <= 4.0
     assert summary["max_mean"] <= 10.0, summary["max_mean_name"]
+
+
+@pytest.mark.shared
+def test_the_skeleton_checks_raise_no_false_alarm_on_arms_lowered_80_degrees(shared_dir):
+    """The 80-degree copies (hands at the hips, issue 9): every one the checks refuse was a wrong
+    rig.  (The 45 and 70-degree copies are covered by the issue-3 test's rigs above.)"""
+    assets = variants.variant_assets(common.find_assets(shared_dir), (80,))
+    rows, summaries = accuracy.run(assets, "rig")
+    summary = summaries["characters"] if "characters" in summaries else next(iter(summaries.values()))
+    assert summary["false_alarms"] == [], summary["refused_by_checks"]
+    for row in rows:
+        if row["status"] != "ok":
+            assert "refused_worst_error" in row or "no armpit" in row["error"], row["error"]
 
 
 def test_degrees_needs_variants():

@@ -125,7 +125,7 @@ def _arm_chain(scene, sil, bmap, side):
     # Entry: the middle of the arm; where that falls in a gap between parts, the nearest point
     # along the arm whose fan is inside.
     tries = []
-    region = _arm_region(sil, bmap, side)
+    region = arm_region(sil, bmap, side)
     for t in (0.5, 0.4, 0.6, 0.3, 0.7, 0.25, 0.8):
         e2 = _across_center(sil, armpit + t * (tip - armpit), tip - armpit, region)
         tries.append([e2[0], e2[1], sil.mid_depth(*e2)])
@@ -208,7 +208,7 @@ def _extend(points, target, direction, at_start, min_gap):
     return points
 
 
-def _arm_region(sil, bmap, side):
+def arm_region(sil, bmap, side):
     """The arm's own part of the silhouette: inside the outline loop from the armpit round the hand
     and back over the shoulder to the armpit's side (closed by the straight line to the armpit).
     Where a cut seam parts an arm lying against the torso, the straight line armpit -> hand tip

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pxr import Sdf, Usd
 
-from . import bodymap, frame, joints, read, silhouette, skeleton
+from . import bodymap, checks, frame, joints, read, silhouette, skeleton
 from .errors import AutoRigError, InputError, NotHumanoidError, RigFailure, UsageError
 from .raycast import RayScene
 
@@ -132,27 +132,23 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
         scene = RayScene(local[used], remap[shaping])
     with clock("silhouette and body map"):
         sil = silhouette.frontal_silhouette(scene, lo, hi)
-    cut = bmap = placement = None
+    attempt: dict = {}  # the reading being tried, for the debug images
     try:
-        with clock("silhouette and body map"):
-            # Each reading cuts the seams it finds (an arm lying against the torso) into a copy of
-            # the mask, and the joints must see those cuts: the frontal grid stays as cast.
-            try:
-                cut, bmap = next(bodymap.readings(sil, where))
-            except AutoRigError as exc:
-                raise type(exc)(f"{where}: not a humanoid: {exc}") from None
-        with clock("slices and joints"):
-            try:
-                placement = joints.place_joints(scene, cut, bmap)
-            except AutoRigError as exc:
-                raise type(exc)(f"{where}: {exc}") from None
+        cut, bmap, placement, verdict, tried = _first_passing_reading(scene, sil, where, clock, attempt)
+    except NotHumanoidError as exc:
+        if "placement" in attempt:
+            # What would have been written, for a benchmark to tell a refused wrong rig from a
+            # false alarm; never written anywhere.
+            exc.refused_skeleton = skeleton.build(fr.to_world(attempt["placement"].positions), fr.forward, fr.up)
+        raise
     finally:
         if options.debug_dir:
             from . import preview
 
-            # Also on failure: the pictures of the stages that ran show why it failed.
-            preview.debug_images(options.debug_dir, sil, cut if cut is not None else sil, bmap, placement,
-                                 local, shaping)
+            # Also on failure: the pictures of the stages that ran (the first reading's, where
+            # several failed) show why it failed.
+            preview.debug_images(options.debug_dir, sil, attempt.get("cut", sil), attempt.get("bmap"),
+                                 attempt.get("placement"), local, shaping)
     world = fr.to_world(placement.positions)
     skel = skeleton.build(world, fr.forward, fr.up)
     skin = None
@@ -169,9 +165,63 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
         "armpit_height": {s: float(bmap.armpit[s][1]) for s in bodymap.SIDES},
         "chains": {k: f"{len(c.points)} slices, stopped: {c.stop_reason}" for k, c in placement.chains.items()},
         "body_map": list(bmap.notes) + list(placement.notes),
+        "readings tried": tried,
+        "checks": [c.describe() for c in verdict],
     }
     return Rig(character=character, frame=fr, skeleton=skel, weights=skin, diagnostics=diagnostics,
-               timings=clock.seconds)
+               checks=verdict, timings=clock.seconds)
+
+
+# Readings of the body map tried at most before the character is refused (each costs a skeleton).
+MAX_READINGS = 6
+
+
+def _first_passing_reading(scene, sil, where, clock, attempt):
+    """The first reading of the body map whose skeleton passes every check.
+
+    Returns ``(cut, body_map, placement, checks, readings_tried)``.  A reading the joints cannot
+    follow, or whose skeleton fails a check, gives way to the next; when none passes the character
+    is refused naming what the first reading lacked (the most likely reading's reason is the one a
+    user can act on).  ``attempt`` is filled with the first reading's stages as they are made.
+    """
+    first_error = None
+    tried = 0
+    stream = bodymap.readings(sil, where)
+    with clock("checks"):
+        orientation = checks.face_orientation(scene)
+    while tried < MAX_READINGS:
+        try:
+            with clock("silhouette and body map"):
+                cut, bmap = next(stream)
+        except StopIteration:
+            break
+        except AutoRigError as exc:
+            if first_error is None:
+                first_error = type(exc)(f"{where}: not a humanoid: {exc}")
+            break
+        tried += 1
+        if tried == 1:
+            attempt.update(cut=cut, bmap=bmap)
+        try:
+            with clock("slices and joints"):
+                placement = joints.place_joints(scene, cut, bmap)
+            if tried == 1:
+                attempt["placement"] = placement
+        except AutoRigError as exc:
+            first_error = first_error or type(exc)(f"{where}: {exc}")
+            continue
+        with clock("checks"):
+            verdict = checks.check_skeleton(placement.positions, scene, cut, bmap, joints.arm_region, orientation)
+        bad = checks.failed(verdict)
+        if not bad:
+            attempt.update(cut=cut, bmap=bmap, placement=placement)
+            return cut, bmap, placement, verdict, tried
+        if first_error is None:
+            first_error = bad
+    if isinstance(first_error, list):
+        readings = f"; {tried} readings of the body tried" if tried > 1 else ""
+        raise NotHumanoidError(f"{where}: not a humanoid: {checks.refusal(first_error)}{readings}")
+    raise first_error or RigFailure(f"{where}: the body map offered no reading (internal error)")
 
 
 def rig_file(input_path: str, output_path: str, options: RigOptions | None = None, *,

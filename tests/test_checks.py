@@ -1,0 +1,166 @@
+"""The skeleton checks: each corruption of a placed skeleton caught by name, the pipeline trying
+the next reading and refusing (exit 3, nothing written) when none passes."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from usd_autorig import bodymap, checks, cli, frame, joints, pipeline, read, silhouette, template
+from usd_autorig.errors import NotHumanoidError
+from usd_autorig.raycast import RayScene
+
+I = template.INDEX
+
+
+def placed(usda):
+    """The example's stages up to the placed joints, as the pipeline makes them."""
+    mesh = read.read_character(read.open_stage(str(usda)))
+    shaping = mesh.faces[mesh.shaping_faces]
+    fr = frame.detect_frame(mesh.vertices, shaping, mesh.up_axis, where=str(usda))
+    local = fr.to_local(mesh.vertices)
+    used = np.unique(shaping)
+    remap = np.full(len(local), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    scene = RayScene(local[used], remap[shaping])
+    sil = silhouette.frontal_silhouette(scene, local[used].min(axis=0), local[used].max(axis=0))
+    cut, bmap = next(bodymap.readings(sil))
+    return joints.place_joints(scene, cut, bmap), scene, cut, bmap
+
+
+@pytest.fixture(scope="module")
+def example(example_usda):
+    return placed(example_usda)
+
+
+def verdict(positions, example):
+    _, scene, cut, bmap = example
+    return checks.check_skeleton(positions, scene, cut, bmap, joints.arm_region)
+
+
+def test_the_placed_example_passes_every_check(example):
+    result = verdict(example[0].positions, example)
+    assert [c.name for c in checks.failed(result)] == []
+    assert len({c.name for c in result}) == len(result) == 8
+    assert all(np.isfinite(c.measure) and c.margin >= 0 for c in result)
+
+
+def _push_elbow_out(p):
+    p[I["LeftForeArm"], 2] += 0.3  # a third of the height in front of the arm
+
+
+def _fold_the_arm(p):
+    # The elbow beyond the hand's tip, the wrist between them (issue 9's cuffed chibis).
+    p[I["LeftForeArm"]] = p[I["LeftArm"]] + 1.3 * (p[I["LeftHand_End"]] - p[I["LeftArm"]])
+
+
+def _stretch_one_arm(p):
+    root = p[I["LeftArm"]].copy()
+    for n in ("LeftForeArm", "LeftHand", "LeftHand_End"):
+        p[I[n]] = root + 2.2 * (p[I[n]] - root)
+
+
+def _absurd_upper_arm(p):
+    p[I["LeftForeArm"]] = p[I["LeftArm"]] + 0.01 * (p[I["LeftForeArm"]] - p[I["LeftArm"]])
+
+
+def _hand_in_the_chest(p):
+    p[I["LeftHand"]] = p[I["Spine1"]]
+
+
+def _feet_off_the_floor(p):
+    for n in ("Foot", "ToeBase", "Toe_End"):
+        for side in ("Left", "Right"):
+            p[I[side + n], 1] += 0.15
+
+
+CORRUPTIONS = {
+    "bones inside the surface": _push_elbow_out,
+    "limb chains advance": _fold_the_arm,
+    "left and right limbs alike in length": _stretch_one_arm,
+    "segments not too short": _absurd_upper_arm,
+    "hands at the ends of the arms": _hand_in_the_chest,
+    "feet on the floor": _feet_off_the_floor,
+}
+
+
+@pytest.mark.parametrize("check", sorted(CORRUPTIONS))
+def test_each_corruption_is_caught_by_name(example, check):
+    p = example[0].positions.copy()
+    CORRUPTIONS[check](p)
+    failed = {c.name: c for c in checks.failed(verdict(p, example))}
+    assert check in failed, [c.describe() for c in verdict(p, example)]
+    assert failed[check].margin < 0
+
+
+def test_shoulders_at_different_heights_are_caught(example):
+    p = example[0].positions.copy()
+    for n in ("LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand", "LeftHand_End"):
+        p[I[n], 1] -= 0.2
+    assert "left and right limbs at one height" in {c.name for c in checks.failed(verdict(p, example))}
+
+
+def test_an_absurdly_long_segment_is_caught(example):
+    p = example[0].positions.copy()
+    p[I["LeftToeBase"]] = p[I["LeftFoot"]]  # harmless to the leg's segments
+    knee, ankle = p[I["LeftLeg"]], p[I["LeftFoot"]]
+    p[I["LeftLeg"]] = ankle + 0.05 * (knee - ankle)  # the thigh takes the shank's length too
+    p[I["RightLeg"]] = p[I["RightFoot"]] + 0.05 * (p[I["RightLeg"]] - p[I["RightFoot"]])
+    names = {c.name for c in checks.failed(verdict(p, example))}
+    assert "segments not too short" in names  # the shank
+
+
+def test_inside_share_sees_inside_and_outside_of_a_box_with_either_winding():
+    import trimesh
+
+    box = trimesh.creation.box((0.3, 0.3, 0.3))  # a limb's size: the scene's height is 1
+    for faces in (box.faces, box.faces[:, ::-1]):  # a part modelled inside out is read the same
+        scene = RayScene(box.vertices, faces)
+        share = checks.inside_share(scene, np.array([[0.0, 0.0, 0.0], [0.05, 0.1, -0.03], [0.3, 0.0, 0.0], [0.0, 0.2, 0.0]]))
+        assert share[0] == share[1] == 1.0
+        assert share[2] <= 0.5 and share[3] <= 0.6
+
+
+def _corrupt_first(monkeypatch, corrupt, readings=2):
+    """place_joints corrupting the first reading's skeleton; bodymap.readings yielding ``readings``."""
+    real_place, real_readings = joints.place_joints, bodymap.readings
+    calls = []
+
+    def place(scene, sil, bmap):
+        placement = real_place(scene, sil, bmap)
+        calls.append(1)
+        if len(calls) == 1 or corrupt == "always":
+            p = placement.positions.copy()
+            _fold_the_arm(p)
+            placement = dataclasses.replace(placement, positions=p)
+        return placement
+
+    def several(sil, where=""):
+        for _ in range(readings):
+            yield from real_readings(sil, where)
+
+    monkeypatch.setattr(joints, "place_joints", place)
+    monkeypatch.setattr(bodymap, "readings", several)
+    return calls
+
+
+def test_a_failed_check_gives_way_to_the_next_reading(example_usda, monkeypatch):
+    calls = _corrupt_first(monkeypatch, "first")
+    rig = pipeline.rig(read.open_stage(str(example_usda)), pipeline.RigOptions(weights=False))
+    assert len(calls) == 2 and rig.diagnostics["readings tried"] == 2
+    assert rig.checks and all(c.passed for c in rig.checks)
+    assert any("limb chains advance passed" in line for line in rig.diagnostics["checks"])
+
+
+def test_when_no_reading_passes_the_character_is_refused_naming_the_check(example_usda, monkeypatch, tmp_path, capsys):
+    _corrupt_first(monkeypatch, "always", readings=3)
+    with pytest.raises(NotHumanoidError, match="limb chains advance") as exc:
+        pipeline.rig(read.open_stage(str(example_usda)), pipeline.RigOptions(weights=False))
+    assert "3 readings of the body tried" in str(exc.value) and "\n" not in str(exc.value)
+    out = tmp_path / "out.usda"
+    assert cli.main([str(example_usda), str(out)]) == 3
+    assert not out.exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "limb chains advance" in err[0], err
