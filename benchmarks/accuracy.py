@@ -112,6 +112,9 @@ class Prediction:
     roles: dict  # role -> xyz
     forward: np.ndarray | None  # the detected world forward, None if the predictor has none
     forward_given: bool = False  # the predictor was handed the artist's forward (not a detection)
+    confidence: dict | None = None  # role -> the rig's confidence in that joint
+    min_confidence: float | None = None  # the rig's weakest joint's confidence
+    overall_confidence: float | None = None  # the rig's overall confidence
 
 
 def predict_rig(asset: common.Asset, joints: dict) -> tuple[Prediction, float]:
@@ -124,7 +127,16 @@ def predict_rig(asset: common.Asset, joints: dict) -> tuple[Prediction, float]:
     elapsed = time.perf_counter() - start
     frame = getattr(result, "frame", None)
     forward = None if frame is None else np.asarray(frame.forward, dtype=np.float64)
-    return Prediction(predicted_roles(result), forward), elapsed
+    conf = getattr(result, "confidence", None)
+    roles_conf = min_conf = overall = None
+    if conf is not None:
+        from usd_autorig import confidence
+
+        names = result.skeleton.names
+        roles_conf = {role: float(conf[names.index(j)]) for role, j in template.ROLE_TO_JOINT.items() if j in names}
+        min_conf, overall = float(np.min(conf)), confidence.overall(conf)
+    return Prediction(predicted_roles(result), forward, confidence=roles_conf, min_confidence=min_conf,
+                      overall_confidence=overall), elapsed
 
 
 def predict_gt(asset: common.Asset, joints: dict) -> tuple[Prediction, float]:
@@ -211,6 +223,10 @@ def evaluate(asset: common.Asset, predictor: Callable, runs: int = 1) -> dict:
     row["name"] = asset.name
     row["times_s"] = times
     row["time_s"] = statistics.median(times)
+    if prediction.confidence is not None:
+        row["confidence"] = {role: prediction.confidence[role] for role in score["errors"] if role in prediction.confidence}
+        row["min_confidence"] = prediction.min_confidence
+        row["overall_confidence"] = prediction.overall_confidence
     if prediction.forward is not None:
         ang = angle_deg(prediction.forward, joints["forward"])
         row.update(forward_detected=[float(c) for c in prediction.forward], forward_angle_deg=ang,
@@ -251,6 +267,68 @@ def summarise(rows: list[dict]) -> dict:
         "refused_by_checks": {r["name"]: r["refused_worst_error"] for r in rows if "refused_worst_error" in r},
         "false_alarms": [r["name"] for r in rows if r.get("false_alarm")],
     }
+
+
+def confidence_report(rows: list[dict]) -> dict | None:
+    """How well the rigs' confidence predicts their error (rigged characters with a confidence).
+
+    Per joint: Spearman rank correlation between confidence and error, over every scored joint
+    (``joint_spearman``) and against the error less its role's median over the set
+    (``joint_spearman_within_role``: the artists' conventions put some roles, the hips above all, a
+    few per cent off on every character, which no evidence of one rig can know); the mean error of
+    the joints below ``confidence.JOINT_REVIEW_BELOW`` and above it.  Per character: Spearman
+    between overall (and weakest-joint) confidence and mean error; the characters flagged under
+    ``confidence.REVIEW_BELOW`` and their mean error against the others'.  Negative correlations
+    are what a confidence should show: less sure, larger error.
+    """
+    from scipy.stats import spearmanr
+
+    from usd_autorig import confidence
+
+    rigs = [r for r in rows if r["status"] == "ok" and r.get("confidence")]
+    if len(rigs) < 3:
+        return None
+    conf = np.array([r["confidence"][role] for r in rigs for role in r["confidence"]])
+    err = np.array([r["errors"][role] for r in rigs for role in r["confidence"]])
+    role_of = [role for r in rigs for role in r["confidence"]]
+    median = {role: float(np.median([e for e, ro in zip(err, role_of) if ro == role])) for role in set(role_of)}
+    relative = err - np.array([median[ro] for ro in role_of])
+    low = conf < confidence.JOINT_REVIEW_BELOW
+    overall = np.array([r["overall_confidence"] for r in rigs])
+    weakest = np.array([r["min_confidence"] for r in rigs])
+    means = np.array([r["mean"] for r in rigs])
+    flagged = overall < confidence.REVIEW_BELOW
+    return {
+        "joints": int(len(conf)),
+        "joint_spearman": float(spearmanr(conf, err)[0]),
+        "joint_spearman_within_role": float(spearmanr(conf, relative)[0]),
+        "joint_threshold": confidence.JOINT_REVIEW_BELOW,
+        "joints_below": int(low.sum()),
+        "error_below": float(err[low].mean()) if low.any() else None,
+        "error_above": float(err[~low].mean()) if (~low).any() else None,
+        "characters": len(rigs),
+        "character_spearman_overall": float(spearmanr(overall, means)[0]),
+        "character_spearman_weakest": float(spearmanr(weakest, means)[0]),
+        "rig_threshold": confidence.REVIEW_BELOW,
+        "flagged": [r["name"] for r, f in zip(rigs, flagged) if f],
+        "flagged_mean_error": float(means[flagged].mean()) if flagged.any() else None,
+        "passed_mean_error": float(means[~flagged].mean()) if (~flagged).any() else None,
+        "passed_max_mean_error": float(means[~flagged].max()) if (~flagged).any() else None,
+    }
+
+
+def print_confidence(report: dict | None, out=None) -> None:
+    out = sys.stdout if out is None else out
+    if report is None:
+        return
+    r = report
+    print(f"confidence vs error over {r['joints']} joints: Spearman {r['joint_spearman']:+.3f} "
+          f"(within each role {r['joint_spearman_within_role']:+.3f}); {r['joints_below']} joints below "
+          f"{r['joint_threshold']:g} err {_fmt(r['error_below'], '.2f')}% vs {_fmt(r['error_above'], '.2f')}% above", file=out)
+    print(f"confidence vs error over {r['characters']} characters: Spearman overall {r['character_spearman_overall']:+.3f}, "
+          f"weakest joint {r['character_spearman_weakest']:+.3f}; {len(r['flagged'])} flagged below {r['rig_threshold']:g} "
+          f"mean err {_fmt(r['flagged_mean_error'], '.2f')}% vs {_fmt(r['passed_mean_error'], '.2f')}% "
+          f"(passed at most {_fmt(r['passed_max_mean_error'], '.2f')}%): {', '.join(r['flagged']) or '-'}", file=out)
 
 
 def _fmt(x, spec=".1f") -> str:
@@ -336,6 +414,8 @@ def main(argv=None) -> int:
     rows, summaries = run(assets, args.predictor, args.runs)
     print(f"predictor {args.predictor}, {len(rows)} characters from {directory}, runs {args.runs}")
     print_table(rows, summaries)
+    confidence = confidence_report(rows)
+    print_confidence(confidence)
     if args.json:
         payload = {
             "predictor": args.predictor,
@@ -345,6 +425,7 @@ def main(argv=None) -> int:
             "forward_agrees_deg": FORWARD_AGREES_DEG,
             "characters": rows,
             "summary": summaries,
+            "confidence": confidence,
         }
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         with open(args.json, "w", encoding="utf-8") as fh:

@@ -54,6 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rig an input that already holds a UsdSkel Skeleton, replacing it")
     p.add_argument("--debug", default=None, metavar="DIR",
                    help="write PNG images of what each stage saw (silhouette, body map, slices, joints)")
+    p.add_argument("--min-confidence", type=float, default=None, metavar="X",
+                   help="refuse (exit 3) a rig whose least sure joint has a confidence below X (0..1)")
     p.add_argument("--verbose", action="store_true", help="print diagnostics, and a traceback on errors")
     p.add_argument("--version", action="version", version=f"usdautorig {__version__}")
     return p
@@ -66,8 +68,10 @@ def main(argv=None) -> int:
         args = build_parser().parse_args(argv)
         from .pipeline import RigOptions, rig_file
 
+        if args.min_confidence is not None and not 0.0 <= args.min_confidence <= 1.0:
+            raise UsageError(f"usdautorig: --min-confidence {args.min_confidence:g} is not between 0 and 1")
         options = RigOptions(time=args.time, up=args.up, forward=args.forward, prim=args.prim,
-                             debug_dir=args.debug)
+                             debug_dir=args.debug, min_confidence=args.min_confidence)
         results, reports = rig_file(args.input, args.output, options, flatten=args.flatten, replace=args.replace)
     except AutoRigError as exc:
         if verbose:
@@ -89,6 +93,8 @@ def main(argv=None) -> int:
     for result, report in zip(results, reports):
         print(f"usdautorig: rigged {report.skel_root} -> {report.output_path} "
               f"({len(result.skeleton.names)} joints, {len(report.bound_meshes)} meshes bound; {result.frame.describe()})")
+        for warning in result.warnings:
+            print(f"usdautorig: warning: {warning}")
         if verbose:
             for key, value in result.diagnostics.items():
                 print(f"  {key}: {value}")

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pxr import Sdf, Usd
 
-from . import bodymap, checks, frame, joints, read, silhouette, skeleton
+from . import bodymap, checks, confidence, frame, joints, read, silhouette, skeleton
 from .errors import AutoRigError, InputError, NotHumanoidError, RigFailure, UsageError
 from .raycast import RayScene
 
@@ -149,6 +149,13 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
             # several failed) show why it failed.
             preview.debug_images(options.debug_dir, sil, attempt.get("cut", sil), attempt.get("bmap"),
                                  attempt.get("placement"), local, shaping)
+    with clock("confidence"):
+        sure = confidence.joint_confidence(placement.positions, scene, bmap, placement, verdict, tried)
+    if options.min_confidence is not None:
+        name, value = sure.weakest()
+        if value < options.min_confidence:
+            raise InputError(f"{where}: refused by --min-confidence {options.min_confidence:g}: the weakest joint, "
+                             f"{name}, has confidence {value:.2f}")
     world = fr.to_world(placement.positions)
     skel = skeleton.build(world, fr.forward, fr.up)
     skin = None
@@ -167,9 +174,11 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
         "body_map": list(bmap.notes) + list(placement.notes),
         "readings tried": tried,
         "checks": [c.describe() for c in verdict],
+        "confidence": "weakest joint {} {:.2f}, median {:.2f}".format(*sure.weakest(), float(np.median(sure.values))),
+        "warnings": list(sure.warnings),
     }
     return Rig(character=character, frame=fr, skeleton=skel, weights=skin, diagnostics=diagnostics,
-               checks=verdict, timings=clock.seconds)
+               confidence=sure.values, checks=verdict, warnings=sure.warnings, timings=clock.seconds)
 
 
 # Readings of the body map tried at most before the character is refused (each costs a skeleton).
