@@ -277,11 +277,11 @@ def segment_ratios(positions: np.ndarray) -> tuple[Check, Check]:
 # ------------------------------------------------------------------------------ hands and feet
 
 # The wrist's distance from the hand tip, over the armpit-to-tip distance: the wrist sits at the
-# far end of the arm (shared set at most 0.63 -- a chibi's mitten is a third of its arm; bound 0.85).
+# far end of the arm (shared set at most 0.63, KayKit_Knight's mitten; bound 0.85).
 HAND_REACH_MAX = 0.85
 # How far (fraction of height) the wrist may lie outside its arm's region of the silhouette: the
 # barycentres of a hand hanging against the thigh stray off the region's outline (shared set at
-# most 0.0; bound 0.04, a wrist's width).
+# most 0.004; bound 0.04, a wrist's width; a Kenney mini's wrist found in its hip, 0.056-0.086).
 HAND_OFF_REGION_MAX = 0.04
 
 
@@ -308,7 +308,8 @@ def hands_at_arm_ends(positions: np.ndarray, sil: Silhouette, bmap: BodyMap, arm
 
 
 # The lowest joint of each foot above that foot's sole, and the ankle's height (fractions of
-# height): the shared set keeps 0.03 and 0.09 at worst; bounds 0.06 and 0.16.
+# height): the shared set keeps 0.027 and 0.073 at worst (GodotPlatformerRobot's stump feet);
+# bounds 0.06 and 0.16 (a real ankle is 0.039 high).
 FOOT_ABOVE_SOLE_MAX = 0.06
 ANKLE_HEIGHT_MAX = 0.16
 
