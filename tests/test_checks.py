@@ -43,7 +43,7 @@ def verdict(positions, example):
 def test_the_placed_example_passes_every_check(example):
     result = verdict(example[0].positions, example)
     assert [c.name for c in checks.failed(result)] == []
-    assert len({c.name for c in result}) == len(result) == 8
+    assert len({c.name for c in result}) == len(result) == 9
     assert all(np.isfinite(c.measure) and c.margin >= 0 for c in result)
 
 
@@ -76,7 +76,14 @@ def _feet_off_the_floor(p):
             p[I[side + n], 1] += 0.15
 
 
+def _hips_at_the_shoulders(p):
+    lift = 0.5 * (p[I["LeftArm"], 1] + p[I["RightArm"], 1]) - p[I["LeftUpLeg"], 1]
+    for n in ("Hips", "LeftUpLeg", "RightUpLeg"):
+        p[I[n], 1] += lift - 0.01
+
+
 CORRUPTIONS = {
+    "legs, trunk and head in proportion": _hips_at_the_shoulders,
     "bones inside the surface": _push_elbow_out,
     "limb chains advance": _fold_the_arm,
     "left and right limbs alike in length": _stretch_one_arm,

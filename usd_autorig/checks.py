@@ -274,6 +274,33 @@ def segment_ratios(positions: np.ndarray) -> tuple[Check, Check]:
                    detail=f"{hi}, length over Drillis & Contini's"))
 
 
+# ------------------------------------------------------------------------------ body proportions
+
+# The trunk's proportions (fractions of height), widened from Drillis & Contini's adult figures
+# (hip joint 0.53, shoulder 0.82, neck base 0.87) for stylised bodies.  The shared set and its
+# variants span: hips 0.21 (KayKit's stubby legs) to 0.49; shoulders above hips by 0.14 at least
+# (a chibi's short trunk); head top above the neck by 0.15 to 0.57 (a chibi's head).  Bounds: hips
+# 0.10 to 0.75, trunk at least 0.07, head at least 0.07.  A flower read as a body has its "hips"
+# at 0.86 and a trunk of 0.03.
+HIP_HEIGHT_RANGE = (0.10, 0.75)
+TRUNK_MIN = 0.07
+HEAD_MIN = 0.07
+
+
+def body_proportions(positions: np.ndarray) -> Check:
+    """Legs, trunk and head in a humanoid's proportions (each figure over its bound, the worst)."""
+    hip = 0.5 * (positions[_I["LeftUpLeg"], 1] + positions[_I["RightUpLeg"], 1])
+    shoulder = 0.5 * (positions[_I["LeftArm"], 1] + positions[_I["RightArm"], 1])
+    head = positions[_I["HeadTop_End"], 1] - positions[_I["Neck"], 1]
+    terms = {
+        f"hips {hip:.2f} high": max(HIP_HEIGHT_RANGE[0] / max(hip, 1e-9), hip / HIP_HEIGHT_RANGE[1]),
+        f"trunk {shoulder - hip:.2f} long": TRUNK_MIN / max(shoulder - hip, 1e-9),
+        f"head {head:.2f} tall": HEAD_MIN / max(head, 1e-9),
+    }
+    worst = max(terms, key=terms.get)
+    return _check("legs, trunk and head in proportion", terms[worst], 1.0, at_most=True, detail=worst)
+
+
 # ------------------------------------------------------------------------------ hands and feet
 
 # The wrist's distance from the hand tip, over the armpit-to-tip distance: the wrist sits at the
@@ -340,6 +367,7 @@ def check_skeleton(positions: np.ndarray, scene: RayScene, sil: Silhouette, bmap
         chains_advance(positions),
         *limbs_symmetric(positions),
         *segment_ratios(positions),
+        body_proportions(positions),
         hands_at_arm_ends(positions, sil, bmap, arm_region),
         feet_on_floor(positions, bmap),
     )
