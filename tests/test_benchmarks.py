@@ -101,6 +101,24 @@ def test_score_reports_missing_roles():
     assert "head" not in score["errors"] and score["mean"] == 0.0
 
 
+def test_confidence_report_measures_how_low_confidence_predicts_error():
+    from usd_autorig import confidence
+
+    rows = []
+    for k in range(6):  # the less sure a rig, the larger every one of its errors
+        conf = {"head": 0.9 - 0.15 * k, "neck": 0.05 if k == 5 else 0.8 - 0.1 * k}
+        rows.append({"name": f"C{k}", "status": "ok", "confidence": conf,
+                     "errors": {"head": 1.0 + k, "neck": 2.0 + k}, "mean": 1.5 + k,
+                     "overall_confidence": 0.95 - 0.1 * k, "min_confidence": min(conf.values())})
+    rows.append({"name": "Refused", "status": "failed"})
+    report = accuracy.confidence_report(rows)
+    assert report["joints"] == 12 and report["characters"] == 6
+    assert report["character_spearman_overall"] == pytest.approx(-1.0)
+    assert report["joint_spearman"] < -0.8
+    assert report["joints_below"] == 1 and report["error_below"] == 7.0
+    assert report["flagged"] == [r["name"] for r in rows[:6] if r["overall_confidence"] < confidence.REVIEW_BELOW]
+
+
 def test_predicted_roles_maps_template_joints_to_roles():
     names = template.JOINT_NAMES
     positions = np.arange(len(names) * 3, dtype=float).reshape(-1, 3)

@@ -32,6 +32,7 @@ def nonhumanoid_dir():
     return NONHUMANOID
 
 
+@pytest.mark.shared
 def test_every_model_in_the_folder_is_tested(nonhumanoid_dir):
     assert {p.stem for p in nonhumanoid_dir.glob("*.usda")} == set(MODELS)
 
