@@ -43,7 +43,7 @@ def verdict(positions, example):
 def test_the_placed_example_passes_every_check(example):
     result = verdict(example[0].positions, example)
     assert [c.name for c in checks.failed(result)] == []
-    assert len({c.name for c in result}) == len(result) == 9
+    assert len({c.name for c in result}) == len(result) == 10
     assert all(np.isfinite(c.measure) and c.margin >= 0 for c in result)
 
 
@@ -171,3 +171,62 @@ def test_when_no_reading_passes_the_character_is_refused_naming_the_check(exampl
     assert not out.exists()
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "limb chains advance" in err[0], err
+
+
+def test_an_arm_region_as_thin_as_a_sheet_is_caught(example):
+    _, _, cut, bmap = example
+    assert checks.arms_wide_enough(cut, bmap, joints.arm_region).passed
+
+    def strip(sil, bmap, side):  # a brim's edge: two pixels tall from the armpit to the tip
+        region = np.zeros(sil.shape, bool)
+        r = int(sil.row(bmap.armpit[side][1]))
+        c0, c1 = sorted(int(sil.col(x)) for x in (bmap.armpit[side][0], bmap.hand[side][0]))
+        region[r : r + 2, c0 : c1 + 1] = True
+        return region
+
+    check = checks.arms_wide_enough(cut, bmap, strip)
+    assert not check.passed and check.name == "arms as wide as arms"
+
+
+def add_hat_brim(src, dst, height, radius, thickness=0.012):
+    """``src`` with a flat disc (a hat brim) round the character at ``height``, in heights."""
+    import trimesh
+    from pxr import Sdf, Usd, UsdGeom, Vt
+
+    source = read.open_stage(str(src))
+    mesh = read.read_character(source)
+    fr = frame.detect_frame(mesh.vertices, mesh.faces[mesh.shaping_faces], mesh.up_axis)
+    local = fr.to_local(mesh.vertices)
+    disc = trimesh.creation.cylinder(radius=radius, height=thickness, sections=48)
+    centre = np.array([np.median(local[:, 0]), height, np.median(local[:, 2])])
+    world = fr.to_world(disc.vertices[:, [0, 2, 1]] + centre)
+    stage = Usd.Stage.CreateNew(str(dst))
+    stage.GetRootLayer().subLayerPaths.append(str(src))
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.GetStageUpAxis(source))
+    UsdGeom.SetStageMetersPerUnit(stage, UsdGeom.GetStageMetersPerUnit(source))
+    root = source.GetDefaultPrim().GetPath()
+    stage.SetDefaultPrim(stage.GetPrimAtPath(root))
+    to_root = np.array(UsdGeom.XformCache().GetLocalToWorldTransform(stage.GetPrimAtPath(root)).GetInverse())
+    brim = UsdGeom.Mesh.Define(stage, root.AppendChild("HatBrim"))
+    brim.CreatePointsAttr(Vt.Vec3fArray.FromNumpy((np.c_[world, np.ones(len(world))] @ to_root)[:, :3].astype(np.float32)))
+    brim.CreateFaceVertexCountsAttr(Vt.IntArray([3] * len(disc.faces)))
+    brim.CreateFaceVertexIndicesAttr(Vt.IntArray(disc.faces.ravel().tolist()))
+    stage.GetRootLayer().Save()
+
+
+@pytest.mark.shared
+@pytest.mark.parametrize("thickness, check", [(0.012, "arms as wide as arms"), (0.03, "legs, trunk and head in proportion")])
+def test_arms_looked_for_in_a_hat_brim_are_refused_not_rigged(shared_assets, tmp_path, capsys, thickness, check):
+    """Issue 9's mage: a brim wider than the shoulders, the arms lowered 70 degrees.  Without these
+    checks both rigged with exit 0, the wrists 54 % of height from the artist's: a thin brim's
+    "arm" is a strip, a thicker one puts the "shoulders" far too high above the legs."""
+    from benchmarks import common, variants
+
+    asset = variants.cached_variant(common.find_asset(shared_assets, "KayKit_Knight"), 70)
+    hat = tmp_path / "KayKit_Knight_arms70_brim.usda"
+    add_hat_brim(asset.usda, hat, height=0.75, radius=0.4, thickness=thickness)
+    out = tmp_path / "out.usda"
+    assert cli.main([str(hat), str(out)]) == 3
+    assert not out.exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and check in err[0], err

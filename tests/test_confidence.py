@@ -61,7 +61,7 @@ def test_how_far_the_body_map_reached_lowers_the_joints_it_placed(example):
 
 def test_the_rig_carries_checks_confidence_and_warnings(example_usda):
     rig = pipeline.rig(read.open_stage(str(example_usda)), pipeline.RigOptions(weights=False))
-    assert len(rig.checks) == 9 and all(c.passed for c in rig.checks)
+    assert len(rig.checks) == 10 and all(c.passed for c in rig.checks)
     assert rig.confidence.shape == (len(rig.skeleton.names),)
     assert isinstance(rig.warnings, tuple)
     assert "confidence" in rig.diagnostics and "checks" in rig.diagnostics

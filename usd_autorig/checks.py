@@ -281,10 +281,14 @@ def segment_ratios(positions: np.ndarray) -> tuple[Check, Check]:
 # variants span: hips 0.21 (KayKit's stubby legs) to 0.49; shoulders above hips by 0.14 at least
 # (a chibi's short trunk); head top above the neck by 0.15 to 0.57 (a chibi's head).  Bounds: hips
 # 0.10 to 0.75, trunk at least 0.07, head at least 0.07.  A flower read as a body has its "hips"
-# at 0.86 and a trunk of 0.03.
+# at 0.86 and a trunk of 0.03.  The trunk over the legs (shoulders above hips over hip height):
+# 0.55 on Drillis & Contini's adult, 1.64 at most on the shared set (a knight whose hips were
+# placed low); 2.57 where a hat brim 3 % of height thick, wider than the shoulders, was taken for
+# the arms of a chibi knight with its arms lowered 70 degrees.  Bound 2.3.
 HIP_HEIGHT_RANGE = (0.10, 0.75)
 TRUNK_MIN = 0.07
 HEAD_MIN = 0.07
+TRUNK_OVER_LEGS_MAX = 2.3
 
 
 def body_proportions(positions: np.ndarray) -> Check:
@@ -296,9 +300,31 @@ def body_proportions(positions: np.ndarray) -> Check:
         f"hips {hip:.2f} high": max(HIP_HEIGHT_RANGE[0] / max(hip, 1e-9), hip / HIP_HEIGHT_RANGE[1]),
         f"trunk {shoulder - hip:.2f} long": TRUNK_MIN / max(shoulder - hip, 1e-9),
         f"head {head:.2f} tall": HEAD_MIN / max(head, 1e-9),
+        f"trunk {(shoulder - hip) / max(hip, 1e-9):.2f} times the legs": (shoulder - hip) / max(hip, 1e-9) / TRUNK_OVER_LEGS_MAX,
     }
     worst = max(terms, key=terms.get)
     return _check("legs, trunk and head in proportion", terms[worst], 1.0, at_most=True, detail=worst)
+
+
+# ------------------------------------------------------------------------------ arms, not sheets
+
+# An arm's region of the silhouette, its area over its armpit-to-tip length, is as wide as an arm
+# (fraction of height): the shared set keeps 0.032 at worst (a slim woman's bare arms in T-pose);
+# a hat brim wider than the shoulders, where a character's lowered arms were looked for (issue 9's
+# mage), is a strip as thin as the brim (0.012 measured with a 2 cm brim on KayKit_Knight with its
+# arms lowered 70 degrees); bound 0.02.
+ARM_WIDTH_MIN = 0.02
+
+
+def arms_wide_enough(sil: Silhouette, bmap: BodyMap, arm_region) -> Check:
+    """Each arm's region of the silhouette as wide as an arm, not a sheet's edge."""
+    widths = {}
+    for side in SIDES:
+        length = float(np.linalg.norm(bmap.hand[side] - bmap.armpit[side]))
+        widths[side] = float(arm_region(sil, bmap, side).sum()) * sil.spacing ** 2 / max(length, 1e-9)
+    side = min(widths, key=widths.get)
+    return _check("arms as wide as arms", widths[side], ARM_WIDTH_MIN, at_most=False,
+                  detail=f"{side} arm's region, area over length")
 
 
 # ------------------------------------------------------------------------------ hands and feet
@@ -369,6 +395,7 @@ def check_skeleton(positions: np.ndarray, scene: RayScene, sil: Silhouette, bmap
         *segment_ratios(positions),
         body_proportions(positions),
         hands_at_arm_ends(positions, sil, bmap, arm_region),
+        arms_wide_enough(sil, bmap, arm_region),
         feet_on_floor(positions, bmap),
     )
 
