@@ -79,3 +79,16 @@ def test_min_confidence_refuses_a_rig_below_it_naming_the_weakest_joint(example_
     assert cli.main([str(example_usda), str(out), "--min-confidence", f"{max(weakest - 0.05, 0.0):.3f}"]) == 0
     assert out.exists()
     assert cli.main([str(example_usda), str(tmp_path / "b.usda"), "--min-confidence", "1.5"]) == 2
+
+
+def test_a_leg_followed_up_inside_a_robe_is_less_sure(example):
+    placement, scene, cut, bmap = example
+    p = placement.positions
+    robed = dict(placement.chains)
+    robed["leg_left"] = dataclasses.replace(robed["leg_left"], stop_reason="followed up inside a robe")
+    robed_placement = dataclasses.replace(placement, chains=robed)
+    plain = confidence.joint_confidence(p, scene, bmap, placement, verdict(p, example))
+    hidden = confidence.joint_confidence(p, scene, bmap, robed_placement, verdict(p, example))
+    assert hidden.values[I["LeftLeg"]] < plain.values[I["LeftLeg"]]
+    assert hidden.values[I["RightLeg"]] == pytest.approx(plain.values[I["RightLeg"]])
+    assert any("inside a robe" in w for w in hidden.warnings)

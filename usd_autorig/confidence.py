@@ -53,6 +53,7 @@ _SEAM_CUT = 0.8
 _HIDDEN_CROTCH = 0.8
 _WRIST_BY_RATIO = 0.75
 _PER_EXTRA_READING = 0.85
+_LEG_UNDER_ROBE = 0.8
 
 # Slices within this distance (fraction of height) of a joint are its evidence.
 _WINDOW = 0.03
@@ -137,12 +138,16 @@ def _outside(positions: np.ndarray, scene: RayScene, orientation) -> np.ndarray:
     return 1.0 - worst
 
 
-def _reach(bmap: BodyMap, notes, readings_tried: int) -> tuple[np.ndarray, list[str]]:
+def _reach(bmap: BodyMap, notes, readings_tried: int, chains=None) -> tuple[np.ndarray, list[str]]:
     factor = np.ones(len(NAMES))
     said = []
     text = list(bmap.notes) + list(notes)
     for side in SIDES:
         prefix = "Left" if side == "left" else "Right"
+        leg = (chains or {}).get(f"leg_{side}")
+        if leg is not None and "inside a robe" in leg.stop_reason:
+            factor[[_I[prefix + n] for n in ("UpLeg", "Leg", "Foot")]] *= _LEG_UNDER_ROBE
+            said.append(f"{side} leg followed up inside a robe that hides it")
         arm = [j for j, n in enumerate(NAMES) if n.startswith(prefix) and _CHAIN_OF.get(n, "").startswith("arm")]
         if any(t.startswith(f"{side} arm cut free") for t in text):
             factor[arm] *= _SEAM_CUT
@@ -167,7 +172,7 @@ def joint_confidence(positions: np.ndarray, scene: RayScene, bmap: BodyMap, plac
     ev = _slice_evidence(positions, placement.chains)
     asym = _asymmetry(positions, float(bmap.center_x))
     outside = _outside(positions, scene, orientation)
-    reach, said = _reach(bmap, placement.notes, readings_tried)
+    reach, said = _reach(bmap, placement.notes, readings_tried, placement.chains)
     margin = min((c.margin for c in verdict), default=1.0)
     factors = {
         "slices agree": np.exp(-ev["spread"] / _SPREAD_SCALE) * np.exp(-ev["jump"] / _JUMP_SCALE),
