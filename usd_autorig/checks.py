@@ -403,7 +403,3 @@ def check_skeleton(positions: np.ndarray, scene: RayScene, sil: Silhouette, bmap
 def failed(checks) -> list[Check]:
     return [c for c in checks if not c.passed]
 
-
-def score(checks) -> float:
-    """How comfortably a skeleton passes: its smallest margin (used to rank readings that pass)."""
-    return min((c.margin for c in checks), default=0.0)
