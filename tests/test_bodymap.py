@@ -276,19 +276,35 @@ def test_readings_offer_arms_hanging_under_a_brim_the_outline_took_for_arms():
 
 
 @pytest.mark.parametrize("name", ["KenneyMini_male-a", "KayKit_Knight"])
-def test_arms_hanging_straight_down_flush_with_the_legs_are_cut_free(shared_assets, name):
+def test_arms_hanging_straight_down_flush_with_the_legs_are_cut_free(shared_assets, name, monkeypatch):
     """Arms lowered 80 degrees (hands at the hips, no notch under the hand): the seam from where it
-    meets the outline is opened sideways, and the rig is near the artist's."""
+    meets the outline is opened sideways, so the first reading has both arms, and the rig is near
+    the artist's -- or, where the arm chain then placed in it is wrong (KenneyMini_male-a's cuffed
+    slab arm folds its wrist back up the arm), refused by the skeleton checks, never written."""
     from benchmarks import accuracy, common, variants
-    from usd_autorig.pipeline import RigOptions, rig
+    from usd_autorig import pipeline
+    from usd_autorig.errors import NotHumanoidError
     from usd_autorig.read import open_stage
 
     asset = next(a for a in common.find_assets(shared_assets) if a.name == name)
     variant = variants.cached_variant(asset, 80.0)
-    result = rig(open_stage(str(variant.usda)), RigOptions(weights=False))
-    assert any("cut free" in note for note in result.diagnostics["body_map"])
-    score = accuracy.score_character(variant.joints(), accuracy.predicted_roles(result))
-    assert not score["missing"] and score["mean"] <= 10.0, score["errors"]
+    first, readings = [], bodymap.readings
+
+    def keep(sil, where=""):
+        for cut, bmap in readings(sil, where):
+            first.append(bmap)
+            yield cut, bmap
+
+    monkeypatch.setattr(bodymap, "readings", keep)
+    try:
+        result = pipeline.rig(open_stage(str(variant.usda)), pipeline.RigOptions(weights=False))
+    except NotHumanoidError as exc:
+        assert name == "KenneyMini_male-a" and "hands at the ends of the arms" in str(exc), str(exc)
+        result = None
+    assert first and any("cut free" in note for note in first[0].notes), first[0].notes if first else None
+    if result is not None:
+        score = accuracy.score_character(variant.joints(), accuracy.predicted_roles(result))
+        assert not score["missing"] and score["mean"] <= 10.0, score["errors"]
 
 
 def test_readings_carry_a_stylised_arm_on_above_its_armpit_as_an_alternative(shared_assets, monkeypatch):
@@ -306,7 +322,7 @@ def test_readings_carry_a_stylised_arm_on_above_its_armpit_as_an_alternative(sha
         seen["sil"] = sil
         return readings(sil, where)
 
-    monkeypatch.setattr(pipeline.bodymap, "readings", keep)
+    monkeypatch.setattr(bodymap, "readings", keep)
     pipeline.rig(open_stage(str(variants.cached_variant(asset, 80.0).usda)), pipeline.RigOptions(weights=False))
     monkeypatch.undo()
     found = [b for _, b in bodymap.readings(seen["sil"])]
