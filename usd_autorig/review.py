@@ -4,7 +4,8 @@ Front and right-side views of the shaded mesh, coloured by its skin weights (eac
 colour, a vertex the blend of its joints' colours by weight, so a weight boundary shows where a
 bend will happen and a bleed across the body shows at once), the skeleton drawn over it (the
 character's left bones red, right bones blue, the middle black), and joints whose confidence is
-below ``LOW_CONFIDENCE`` ringed and named.  Vertices with no weight are magenta.
+below ``LOW_CONFIDENCE`` (the confidence module's review threshold) ringed, the weakest few named.
+Vertices with no weight are magenta.
 """
 
 from __future__ import annotations
@@ -15,11 +16,15 @@ import os
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from .confidence import JOINT_REVIEW_BELOW, REVIEW_BELOW, overall
 from .preview import _SIZE, _View, _side_by_side
 from .raster import rasterise
 
-# A joint less sure than this is ringed in the picture (the method's confidence lies in [0, 1]).
-LOW_CONFIDENCE = 0.5
+# A joint less sure than this is ringed in the picture: the same threshold the warnings use, so the
+# picture and the report flag the same joints.
+LOW_CONFIDENCE = JOINT_REVIEW_BELOW
+# Only the weakest few ringed joints are named: more labels overlap and nothing is readable.
+_NAMED = 3
 _BG = (255, 255, 255)
 _UNWEIGHTED = (255, 0, 220)
 _NO_WEIGHTS = (190, 190, 195)
@@ -150,11 +155,14 @@ def _draw_skeleton(view, rig, joints, labels: bool) -> None:
     if rig.confidence is None:
         return
     font = _font(18)
-    for j in np.flatnonzero(np.asarray(rig.confidence) < LOW_CONFIDENCE):
+    values = np.asarray(rig.confidence)
+    low = np.flatnonzero(values < LOW_CONFIDENCE)
+    named = set(low[np.argsort(values[low], kind="stable")][:_NAMED].tolist())
+    for j in low:
         x, y = px[j]
         draw.ellipse([x - 17, y - 17, x + 17, y + 17], outline=(255, 255, 255), width=9)
         draw.ellipse([x - 16, y - 16, x + 16, y + 16], outline=_LOW, width=5)
-        if labels:
+        if labels and j in named:
             text = f"{rig.skeleton.names[j]} {rig.confidence[j]:.2f}"
             tx = x + 20 if x < _SIZE / 2 else x - 20 - draw.textlength(text, font=font)
             draw.text((tx, y - 10), text, fill=_LOW, font=font, stroke_width=3, stroke_fill=(255, 255, 255))
@@ -175,6 +183,9 @@ def _summary(rig) -> str:
     if rig.confidence is not None and len(rig.confidence):
         j = int(np.argmin(rig.confidence))
         low = int((np.asarray(rig.confidence) < LOW_CONFIDENCE).sum())
+        sure = overall(rig.confidence)
+        verdict = "REVIEW" if sure < REVIEW_BELOW else "ok"
+        parts.append(f"confidence {sure:.2f} ({verdict} below {REVIEW_BELOW:g})")
         parts.append(f"weakest {rig.skeleton.names[j]} {rig.confidence[j]:.2f}, {low} below {LOW_CONFIDENCE:g}")
     if rig.weights is not None:
         unweighted = int((np.asarray(rig.weights.weights).sum(axis=1) <= 0).sum())
