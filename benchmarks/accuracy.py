@@ -29,9 +29,7 @@ import json
 import math
 import statistics
 import sys
-import time
 import traceback
-from dataclasses import dataclass
 from types import SimpleNamespace
 from pathlib import Path
 from typing import Callable
@@ -45,20 +43,33 @@ from usd_autorig import template  # noqa: E402
 from usd_autorig.errors import AutoRigError  # noqa: E402
 
 from benchmarks import common  # noqa: E402
+# The rooms of this script, their names re-exported from here (the tests use them):
+# accuracy_predictors what is scored, accuracy_report the summaries and the table.
+from benchmarks.accuracy_predictors import (  # noqa: E402,F401
+    BBOX_FRACTIONS,
+    PREDICTORS,
+    Prediction,
+    _turn_stage,
+    predict_bbox,
+    predict_gt,
+    predict_rig,
+    predicted_roles,
+)
+from benchmarks.accuracy_report import (  # noqa: E402,F401
+    SHORT,
+    _fmt,
+    confidence_report,
+    group_of,
+    print_confidence,
+    print_table,
+    summarise,
+)
 
 # Detected forward within this angle of the artist's counts as agreeing.
 FORWARD_AGREES_DEG = 30.0
 # A skeleton refused by the checks whose every scored joint lies within this (% of height) of the
 # artist's was a good rig refused: a false alarm.  (The issue's bar for a rig: within 10 %.)
 REFUSED_GOOD_PCT = 10.0
-
-SHORT = {
-    "hips": "hips", "neck": "neck", "head": "head",
-    "l_upperarm": "lUArm", "r_upperarm": "rUArm", "l_elbow": "lElb", "r_elbow": "rElb",
-    "l_wrist": "lWri", "r_wrist": "rWri", "l_hip": "lHip", "r_hip": "rHip",
-    "l_knee": "lKnee", "r_knee": "rKnee", "l_ankle": "lAnk", "r_ankle": "rAnk",
-}
-
 
 # ------------------------------------------------------------------------------------------ scoring
 
@@ -94,119 +105,6 @@ def score_character(joints_json: dict, predicted: dict) -> dict:
         "worst_role": worst,
         "worst_error": errors[worst] if worst else float("nan"),
     }
-
-
-def predicted_roles(result) -> dict[str, tuple[float, float, float]]:
-    """A pipeline Rig -> {role: world xyz} for every role whose template joint it has."""
-    skeleton = result.skeleton
-    positions = np.asarray(skeleton.positions, dtype=np.float64)
-    out = {}
-    for role, joint in template.ROLE_TO_JOINT.items():
-        if joint in skeleton.names:
-            out[role] = tuple(float(c) for c in positions[skeleton.index(joint)])
-    return out
-
-
-# ---------------------------------------------------------------------------------------- predictors
-
-
-@dataclass
-class Prediction:
-    roles: dict  # role -> xyz
-    forward: np.ndarray | None  # the detected world forward, None if the predictor has none
-    forward_given: bool = False  # the predictor was handed the artist's forward (not a detection)
-    confidence: dict | None = None  # role -> the rig's confidence in that joint
-    min_confidence: float | None = None  # the rig's weakest joint's confidence
-    overall_confidence: float | None = None  # the rig's overall confidence
-
-
-def predict_rig(asset: common.Asset, joints: dict, turn: float = 0.0) -> tuple[Prediction, float]:
-    """The rigger's joints; ``turn`` degrees about up turns the character away from its file's
-    convention first (in the session layer: the file is untouched), and the joints and forward
-    found are turned back, to be scored against the artist's."""
-    from usd_autorig.pipeline import rig
-    from usd_autorig.read import open_stage
-
-    stage = open_stage(str(asset.usda))
-    back = _turn_stage(stage, joints, turn) if turn else None
-    start = time.perf_counter()
-    result = rig(stage)
-    elapsed = time.perf_counter() - start
-    frame = getattr(result, "frame", None)
-    forward = None if frame is None else np.asarray(frame.forward, dtype=np.float64)
-    roles = predicted_roles(result)
-    if back is not None:
-        roles = {role: tuple(float(c) for c in np.asarray(p) @ back) for role, p in roles.items()}
-        forward = None if forward is None else forward @ back
-    conf = getattr(result, "confidence", None)
-    roles_conf = min_conf = overall = None
-    if conf is not None:
-        from usd_autorig import confidence
-
-        names = result.skeleton.names
-        roles_conf = {role: float(conf[names.index(j)]) for role, j in template.ROLE_TO_JOINT.items() if j in names}
-        min_conf, overall = float(np.min(conf)), confidence.overall(conf)
-    return Prediction(roles, forward, confidence=roles_conf, min_confidence=min_conf,
-                      overall_confidence=overall), elapsed
-
-
-def _turn_stage(stage, joints: dict, degrees: float) -> np.ndarray:
-    """Turn every root prim by ``degrees`` about the world up axis (a rotate op outermost, in the
-    session layer); returns the 3x3 matrix turning world points back (row vectors: p @ back)."""
-    from pxr import Gf, Usd, UsdGeom
-
-    up = common.up_vector(joints)
-    turn = Gf.Matrix4d().SetRotate(Gf.Rotation(Gf.Vec3d(*up), degrees))
-    with Usd.EditContext(stage, stage.GetSessionLayer()):
-        for prim in stage.GetPseudoRoot().GetChildren():
-            xformable = UsdGeom.Xformable(prim)
-            if not xformable:
-                raise ValueError(f"{prim.GetPath()}: not xformable, cannot be turned")
-            order = xformable.GetOrderedXformOps()
-            op = xformable.AddTransformOp(opSuffix="benchmarkTurn")
-            op.Set(turn)
-            xformable.SetXformOpOrder([op] + list(order), xformable.GetResetXformStack())
-    rot = np.array([[turn[i][j] for j in range(3)] for i in range(3)])
-    return rot.T  # rotations: the inverse is the transpose
-
-
-def predict_gt(asset: common.Asset, joints: dict) -> tuple[Prediction, float]:
-    start = time.perf_counter()
-    roles = {role: tuple(p) for role, p in common.artist_roles(joints).items()}
-    return Prediction(roles, common.forward_vector(joints), forward_given=True), time.perf_counter() - start
-
-
-# Fixed fractions for the bbox baseline: (left, up) with left a fraction of the bbox width from its
-# centre (+ = the character's left) and up a fraction of the height from the floor; depth = the
-# bbox's middle.  Adult proportions (Drillis & Contini, template.py) for a T-pose whose span is ~1.08
-# x height: shoulder joint 0.10 H out, elbow +0.186 H, wrist +0.146 H; shoulder height 0.818 H,
-# hip 0.53 H, knee 0.285 H, ankle 0.039 H.
-BBOX_FRACTIONS: dict[str, tuple[float, float]] = {
-    "hips": (0.0, 0.53), "spine": (0.0, 0.60), "chest": (0.0, 0.70), "neck": (0.0, 0.83), "head": (0.0, 0.87),
-    "l_shoulder": (0.05, 0.81), "l_upperarm": (0.09, 0.81), "l_elbow": (0.26, 0.81), "l_wrist": (0.40, 0.81),
-    "l_hip": (0.045, 0.50), "l_knee": (0.045, 0.285), "l_ankle": (0.045, 0.039), "l_toe": (0.045, 0.01),
-}
-BBOX_FRACTIONS.update({"r_" + r[2:]: (-x, y) for r, (x, y) in list(BBOX_FRACTIONS.items()) if r.startswith("l_")})
-
-
-def predict_bbox(asset: common.Asset, joints: dict) -> tuple[Prediction, float]:
-    from usd_autorig.read import open_stage, read_character
-
-    start = time.perf_counter()
-    mesh = read_character(open_stage(str(asset.usda)))
-    up, fwd, left = common.up_vector(joints), common.forward_vector(joints), common.left_vector(joints)
-    basis = np.stack([left, up, fwd])  # rows
-    local = mesh.vertices @ basis.T
-    lo, hi = local.min(axis=0), local.max(axis=0)
-    mid, size = (lo + hi) / 2, hi - lo
-    roles = {}
-    for role, (fx, fy) in BBOX_FRACTIONS.items():
-        q = np.array([mid[0] + fx * size[0], lo[1] + fy * size[1], mid[2]])
-        roles[role] = tuple(q @ basis)
-    return Prediction(roles, fwd, forward_given=True), time.perf_counter() - start
-
-
-PREDICTORS: dict[str, Callable] = {"rig": predict_rig, "gt": predict_gt, "bbox": predict_bbox}
 
 
 # ------------------------------------------------------------------------------------------- running
@@ -270,140 +168,6 @@ def evaluate(asset: common.Asset, predictor: Callable, runs: int = 1) -> dict:
     else:
         row["status"] = "ok"
     return row
-
-
-def group_of(row: dict) -> str:
-    if row.get("variant_of") is None:
-        return "characters"
-    return f"variants {row['pose']}"
-
-
-def summarise(rows: list[dict]) -> dict:
-    ok = [r for r in rows if r["status"] == "ok"]
-    means = [r["mean"] for r in ok if math.isfinite(r["mean"])]
-    worst = max(ok, key=lambda r: r["mean"], default=None)
-    fwd = [r["forward_ok"] for r in ok if r.get("forward_ok") is not None]
-    return {
-        "characters": len(rows),
-        "rigged": len(ok),
-        "failed": len(rows) - len(ok),
-        "failed_names": [r["name"] for r in rows if r["status"] != "ok"],
-        "mean": float(np.mean(means)) if means else None,
-        "max_mean": worst["mean"] if worst else None,
-        "max_mean_name": worst["name"] if worst else None,
-        "forward_agreed": int(sum(fwd)),
-        "forward_checked": len(fwd),
-        "median_time_s": float(np.median([r["time_s"] for r in ok])) if ok else None,
-        # Refused by the skeleton checks, each with how far off the refused skeleton was.
-        "refused_by_checks": {r["name"]: r["refused_worst_error"] for r in rows if "refused_worst_error" in r},
-        "false_alarms": [r["name"] for r in rows if r.get("false_alarm")],
-    }
-
-
-def confidence_report(rows: list[dict]) -> dict | None:
-    """How well the rigs' confidence predicts their error (rigged characters with a confidence).
-
-    Per joint: Spearman rank correlation between confidence and error, over every scored joint
-    (``joint_spearman``) and against the error less its role's median over the set
-    (``joint_spearman_within_role``: the artists' conventions put some roles, the hips above all, a
-    few per cent off on every character, which no evidence of one rig can know); the mean error of
-    the joints below ``confidence.JOINT_REVIEW_BELOW`` and above it.  Per character: Spearman
-    between overall (and weakest-joint) confidence and mean error; the characters flagged under
-    ``confidence.REVIEW_BELOW`` and their mean error against the others'.  Negative correlations
-    are what a confidence should show: less sure, larger error.
-    """
-    from scipy.stats import spearmanr
-
-    from usd_autorig import confidence
-
-    rigs = [r for r in rows if r["status"] == "ok" and r.get("confidence")]
-    if len(rigs) < 3:
-        return None
-    conf = np.array([r["confidence"][role] for r in rigs for role in r["confidence"]])
-    err = np.array([r["errors"][role] for r in rigs for role in r["confidence"]])
-    role_of = [role for r in rigs for role in r["confidence"]]
-    median = {role: float(np.median([e for e, ro in zip(err, role_of) if ro == role])) for role in set(role_of)}
-    relative = err - np.array([median[ro] for ro in role_of])
-    low = conf < confidence.JOINT_REVIEW_BELOW
-    overall = np.array([r["overall_confidence"] for r in rigs])
-    weakest = np.array([r["min_confidence"] for r in rigs])
-    means = np.array([r["mean"] for r in rigs])
-    flagged = overall < confidence.REVIEW_BELOW
-    return {
-        "joints": int(len(conf)),
-        "joint_spearman": float(spearmanr(conf, err)[0]),
-        "joint_spearman_within_role": float(spearmanr(conf, relative)[0]),
-        "joint_threshold": confidence.JOINT_REVIEW_BELOW,
-        "joints_below": int(low.sum()),
-        "error_below": float(err[low].mean()) if low.any() else None,
-        "error_above": float(err[~low].mean()) if (~low).any() else None,
-        "characters": len(rigs),
-        "character_spearman_overall": float(spearmanr(overall, means)[0]),
-        "character_spearman_weakest": float(spearmanr(weakest, means)[0]),
-        "rig_threshold": confidence.REVIEW_BELOW,
-        "flagged": [r["name"] for r, f in zip(rigs, flagged) if f],
-        "flagged_mean_error": float(means[flagged].mean()) if flagged.any() else None,
-        "passed_mean_error": float(means[~flagged].mean()) if (~flagged).any() else None,
-        "passed_max_mean_error": float(means[~flagged].max()) if (~flagged).any() else None,
-    }
-
-
-def print_confidence(report: dict | None, out=None) -> None:
-    out = sys.stdout if out is None else out
-    if report is None:
-        return
-    r = report
-    print(f"confidence vs error over {r['joints']} joints: Spearman {r['joint_spearman']:+.3f} "
-          f"(within each role {r['joint_spearman_within_role']:+.3f}); {r['joints_below']} joints below "
-          f"{r['joint_threshold']:g} err {_fmt(r['error_below'], '.2f')}% vs {_fmt(r['error_above'], '.2f')}% above", file=out)
-    print(f"confidence vs error over {r['characters']} characters: Spearman overall {r['character_spearman_overall']:+.3f}, "
-          f"weakest joint {r['character_spearman_weakest']:+.3f}; {len(r['flagged'])} flagged below {r['rig_threshold']:g} "
-          f"mean err {_fmt(r['flagged_mean_error'], '.2f')}% vs {_fmt(r['passed_mean_error'], '.2f')}% "
-          f"(passed at most {_fmt(r['passed_max_mean_error'], '.2f')}%): {', '.join(r['flagged']) or '-'}", file=out)
-
-
-def _fmt(x, spec=".1f") -> str:
-    return common.fmt(x, spec)
-
-
-def print_table(rows: list[dict], summaries: dict[str, dict], out=None) -> None:
-    out = sys.stdout if out is None else out
-    roles = template.CORE_ROLES
-    name_w = max([len("character")] + [len(r["name"]) for r in rows])
-    head = f"{'character':<{name_w}} {'pose':>4} " + " ".join(f"{SHORT[r]:>5}" for r in roles)
-    head += f" {'mean':>6} {'worst':>13} {'fwd':>4} {'time s':>7}"
-    print("joint error, % of character height (- = role not scored)", file=out)
-    print(head, file=out)
-    print("-" * len(head), file=out)
-    for r in rows:
-        lead = f"{r['name']:<{name_w}} {str(r.get('pose') or ''):>4} "
-        if r["status"] != "ok" and "errors" not in r:
-            print(lead + f"{r['status'].upper()}: {r['error']}", file=out)
-            continue
-        cells = " ".join(f"{_fmt(r['errors'].get(role)):>5}" for role in roles)
-        worst = f"{SHORT.get(r['worst_role'], r['worst_role'] or '-')} {_fmt(r['worst_error'])}"
-        fwd = "-" if r.get("forward_ok") is None else ("yes" if r["forward_ok"] else "NO")
-        line = lead + cells + f" {_fmt(r['mean'], '.2f'):>6} {worst:>13} {fwd:>4} {_fmt(r['time_s'], '.2f'):>7}"
-        if r["status"] != "ok":
-            line += f"  {r['status'].upper()}: {r['error']}"
-        print(line, file=out)
-    print(file=out)
-    for group, s in summaries.items():
-        fwd = f"forward agreed {s['forward_agreed']}/{s['forward_checked']}" if s["forward_checked"] else "forward -"
-        print(
-            f"{group}: overall mean {_fmt(s['mean'], '.2f')}% (mean of {s['rigged']} character means), "
-            f"max character mean {_fmt(s['max_mean'], '.2f')}% ({s['max_mean_name'] or '-'}), "
-            f"failed {s['failed']}/{s['characters']}, {fwd}, median rig time {_fmt(s['median_time_s'], '.2f')} s",
-            file=out,
-        )
-    failed = [r for r in rows if r["status"] != "ok"]
-    for r in failed:
-        print(f"{r['status'].upper()} {r['name']}: {r['error']}", file=out)
-        if "refused_worst_error" in r:
-            verdict = "FALSE ALARM" if r["false_alarm"] else "a wrong rig refused"
-            print(f"  refused skeleton: mean {_fmt(r['refused_mean'], '.2f')}%, worst "
-                  f"{SHORT.get(r['refused_worst_role'], r['refused_worst_role'])} {_fmt(r['refused_worst_error'])}%: {verdict}",
-                  file=out)
 
 
 def run(assets: list[common.Asset], predictor: str = "rig", runs: int = 1,
