@@ -312,3 +312,23 @@ def test_readings_carry_a_stylised_arm_on_above_its_armpit_as_an_alternative(sha
     found = [b for _, b in bodymap.readings(seen["sil"])]
     assert all(found[0].armpit[s][1] < 0.6 for s in bodymap.SIDES)
     assert any(all(0.62 < b.armpit[s][1] < 0.72 for s in bodymap.SIDES) for b in found[1:])
+
+
+def test_hands_reaching_the_floor_beside_short_legs_are_no_feet_and_a_neck_is_no_armpit():
+    """A robot's arms hang against its body from the shoulders to below its soles, flush with the
+    legs' outer sides, under a head far wider than the shoulders: the feet are on the legs (the
+    walk lands on the sole before it goes on down the hand), and the arms are cut free along their
+    seams instead of being read in the head's underside at the neck."""
+    boxes = [
+        (-0.12, -0.02, 0.03, 0.30, 0.05), (0.02, 0.12, 0.03, 0.30, 0.05),  # short legs
+        (-0.12, 0.12, 0.30, 0.50, 0.08),  # torso
+        (-0.04, 0.04, 0.50, 0.53, 0.08), (-0.30, 0.30, 0.53, 1.0, 0.10),  # neck, a wide head
+        (0.12, 0.20, 0.0, 0.45, 0.14), (-0.20, -0.12, 0.0, 0.45, 0.14),  # arms down to the floor
+    ]
+    sil = make_silhouette(boxes)
+    first = next(bodymap.readings(sil))[1]
+    for side, sign in bodymap.SIGN.items():
+        assert 0.02 <= sign * first.foot[side][0] <= 0.12, first.foot  # under the leg, not the hand
+        assert abs(first.foot[side][1] - 0.03) < 0.01
+        assert abs(first.armpit[side][1] - 0.45) < 0.03, first.armpit  # the shoulder, not the neck
+        assert first.hand[side][1] < 0.1, first.hand

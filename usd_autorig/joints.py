@@ -263,7 +263,9 @@ def _leg_chain(scene, sil, bmap, side):
     entry = find_inside(scene, tries, down_dir)
     if entry is None:
         raise NotHumanoidError(f"no inside point found in the {side} leg")
-    down = march(scene, entry, down_dir, STEP, follow=False, within=_within(sil), bridge=BRIDGE)
+    # A seam cut for an arm hanging beside the leg may run over the thigh's edge: the leg goes on
+    # across a slit one pixel wide (the silhouette as cast has none).
+    down = march(scene, entry, down_dir, STEP, follow=False, within=_within(sil, _slits_closed(sil.mask)), bridge=BRIDGE)
     if len(down.points) < _FEET_ONLY:
         up = _leg_up_inside(scene, sil, entry)
         if up is not None:
@@ -368,6 +370,14 @@ def _leg_column(sil, foot, y_top) -> float:
             continue
         lo, hi = runs[int(np.argmax(overlap))]
     return float(sil.x0 + 0.5 * (lo + hi - 1) * sil.spacing)
+
+
+def _slits_closed(mask):
+    """``mask`` with slits one pixel wide filled (the cuts the body map makes along seams)."""
+    closed = mask.copy()
+    closed[:, 1:-1] |= mask[:, :-2] & mask[:, 2:]
+    closed[1:-1, :] |= mask[:-2, :] & mask[2:, :]
+    return closed
 
 
 def _within(sil, mask=None):

@@ -104,6 +104,17 @@ def _side_arms(sil: Silhouette, walk, evidence: np.ndarray, side: str, crotch_y:
     """
     sign = SIGN[side]
     outline_arms, turns = _outline_arms(sil, walk.side_path[side], sign, crotch_y, walk.center_x)
+    if outline_arms and all(abs(arm[0][0] - walk.center_x) < _NECK_HALF_WIDTH for arm in outline_arms):
+        # Every armpit the outline shows is at a neck (a head wider than the shoulders over arms
+        # lying against the body): the arms hanging against the body come first.
+        for arm, cut_walk, start, mask in _free_arms(sil, walk, evidence, [turns, _touches(sil, walk.side_path[side], evidence)],
+                                                     side, crotch_y, hanging=True):
+            yield arm, cut_walk, mask, (f"{side} arm cut free of the body along a depth seam from height "
+                                        f"{start[1]:.2f} up to the armpit at {arm[0][1]:.2f} (the outline's "
+                                        "armpit is at the neck)")
+        for k, arm in enumerate(outline_arms):
+            yield arm, walk, None, f"{side} armpit: the outline's candidate {k + 1} up the side path, at the neck"
+        return
     if outline_arms:
         tiers = [[outline_arms[0][0]]] if _arm_end_only(walk.side_path[side], outline_arms[0], sign, crotch_y) else []
     else:
@@ -129,6 +140,12 @@ def _side_arms(sil: Silhouette, walk, evidence: np.ndarray, side: str, crotch_y:
                                                      side, crotch_y, hanging=True):
             yield arm, cut_walk, mask, (f"{side} arm taken hanging against the body below what the outline shows, "
                                         f"cut free along a depth seam from height {start[1]:.2f} up to {arm[0][1]:.2f}")
+
+
+# An armpit this near the body's middle (fraction of height) is at a neck, not at a torso's side: a
+# neck is 0.07 across (Drillis & Contini's head and neck), the slimmest torso here 0.13 between its
+# armpits (CesiumMan; a realistic chest 0.15-0.17).
+_NECK_HALF_WIDTH = 0.05
 
 
 # Readings tried at most (the most likely and this many alternatives less one): each costs a walk

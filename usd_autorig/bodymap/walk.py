@@ -169,8 +169,50 @@ def _foot(path: np.ndarray, i_crotch: int, direction: int, crotch_y: float, spac
     stretch = y[: back_up[0]]
     if crotch_y - stretch.min() < _MIN_CROTCH:
         return None
+    sole = _sole_beside_lower(path[order[: back_up[0]]], crotch_y, spacing)
+    if sole is not None:
+        return int(order[sole])
     lowest = np.flatnonzero(stretch <= stretch.min() + 1e-9)
     return int(order[lowest[len(lowest) // 2]])
+
+
+# A sole: the walk down the inside of a leg runs this far sideways (fraction of height: a realistic
+# foot seen from the front is 0.05 wide, a chibi's 0.08) ...
+_SOLE_WIDTH = 0.03
+# ... within the lowest share of the way from the lowest point up to the crotch; and whatever the
+# walk reaches after it lower than the sole by this much (fraction of height) is no foot.
+_SOLE_BAND = 0.25
+_BELOW_SOLE = 0.01
+
+
+def _sole_beside_lower(stretch: np.ndarray, crotch_y: float, spacing: float) -> int | None:
+    """The middle of the leg's first sole, where a part hanging beside the leg reaches lower than
+    the sole without the walk climbing back up first (a hand that hangs to the floor beside short
+    legs, flush with the foot's outer side); else None (the lowest point is the foot).
+
+    A leg stands on the floor under the crotch: going down its inside (``stretch``, from the
+    crotch), the walk lands on the sole and runs along it; fingers are narrow tips going on down
+    past the sole's outer end.
+    """
+    y = stretch[:, 1]
+    low = y.min()
+    band = y <= low + _SOLE_BAND * (crotch_y - low)
+    tol = 1.5 * spacing
+    n = len(stretch)
+    i = 0
+    while i < n:  # runs of the stretch, each visited once
+        if not band[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and abs(y[j + 1] - y[i]) <= tol:
+            j += 1
+        if np.ptp(stretch[i : j + 1, 0]) >= _SOLE_WIDTH:
+            if y[j + 1 :].min(initial=np.inf) < y[i] - _BELOW_SOLE:
+                return (i + j) // 2
+            return None
+        i = j + 1
+    return None
 
 
 def central_runs(sil: Silhouette, center_x: float):
