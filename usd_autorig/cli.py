@@ -91,13 +91,24 @@ def add_rig_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", default="mixamo", metavar="NAME|FILE.json",
                    help="joint names: mixamo (default), vrm (VRM 1.0 humanoid), ue5 (Unreal mannequin), "
                    "or a JSON file mapping our joint names to yours")
+    p.add_argument("--skin-only", action="store_true",
+                   help="bind the meshes to the Skeleton already on the stage (kept exactly) instead of placing joints")
+    p.add_argument("--max-influences", type=int, default=4, metavar="N",
+                   help="joints per vertex in the skin weights, sorted and normalised (default 4)")
+    p.add_argument("--min-confidence", type=float, default=None, metavar="X",
+                   help="refuse (exit 3) a rig whose least sure joint has a confidence below X (0..1)")
 
 
 def rig_options(args, debug_dir=None):
     from .pipeline import RigOptions
 
+    if args.max_influences < 1:
+        raise UsageError(f"--max-influences must be at least 1, not {args.max_influences}")
+    if args.min_confidence is not None and not 0.0 <= args.min_confidence <= 1.0:
+        raise UsageError(f"usdautorig: --min-confidence {args.min_confidence:g} is not between 0 and 1")
     return RigOptions(time=args.time, up=args.up, forward=args.forward, prim=args.prim, debug_dir=debug_dir,
-                      profile=args.profile)
+                      profile=args.profile, max_influences=args.max_influences, skin_only=args.skin_only,
+                      min_confidence=args.min_confidence)
 
 
 @dataclass
@@ -226,6 +237,8 @@ def main(argv=None) -> int:
     for result, report in zip(results, reports):
         print(f"usdautorig: rigged {report.skel_root} -> {report.output_path} "
               f"({len(result.skeleton.names)} joints, {len(report.bound_meshes)} meshes bound; {result.frame.describe()})")
+        for warning in result.warnings:
+            print(f"usdautorig: warning: {warning}")
         if verbose:
             for key, value in result.diagnostics.items():
                 print(f"  {key}: {value}")

@@ -10,9 +10,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pxr import Sdf, Usd
 
-from . import bodymap, frame, joints, read, silhouette, skeleton
+from . import frame, read, skeleton
 from .errors import AutoRigError, InputError, NotHumanoidError, RigFailure, UsageError
-from .raycast import RayScene
 
 
 @dataclass(frozen=True)
@@ -84,25 +83,37 @@ def rig_all(stage: Usd.Stage, options: RigOptions | None = None) -> list[Rig]:
     options = options or RigOptions()
     start = time.perf_counter()
     mesh = read.read_character(stage, root=options.prim, time=options.time)
-    characters = read.split_characters(mesh)
+    given = None
+    if options.skin_only:  # every mesh binds to the one Skeleton a rigger made
+        from .given import find_skeleton
+
+        given = find_skeleton(stage, options.prim, mesh.source, options.time)
+        characters = [mesh]
+    else:
+        characters = read.split_characters(mesh)
     seconds = time.perf_counter() - start
-    rigs = [_guarded(character, options) for character in characters]
+    rigs = [_guarded(character, options, given) for character in characters]
     for r in rigs:
         r.timings["read"] = seconds
     return rigs
 
 
-def _guarded(character: read.CharacterMesh, options: RigOptions) -> Rig:
+def _guarded(character: read.CharacterMesh, options: RigOptions, given=None) -> Rig:
     where = character.source if character.root_path in ("/", "") else f"{character.source}: {character.root_path}"
     try:
-        return _rig_character(character, options, where)
+        return _rig_character(character, options, where, given)
     except AutoRigError:
         raise
     except Exception as exc:  # a bug of ours, not a bad input: say so in one line
         raise RigFailure(f"{where}: rigging failed on an input that looked riggable (internal error: {type(exc).__name__}: {exc})") from exc
 
 
-def _rig_character(character: read.CharacterMesh, options: RigOptions, where: str) -> Rig:
+def _rig_character(character: read.CharacterMesh, options: RigOptions, where: str, given=None) -> Rig:
+    # Imported here, not above: they bring scipy.ndimage, scikit-image and Embree (about a second),
+    # and a missing or broken input must be answered before any of that.
+    from . import bodymap, confidence, proxy, silhouette
+    from .raycast import RayScene
+
     shaping = character.faces[character.shaping_faces]
     up = frame.parse_axis(options.up, "up")
     fwd = frame.parse_axis(options.forward, "forward")
@@ -113,55 +124,70 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     if not (np.isfinite(mpu) and mpu > 0):
         raise InputError(f"{where}: the stage's metersPerUnit is {mpu:g}, not a positive number of metres")
     clock = _Clock()
+    # The frame and the scene see only the shaping geometry: hidden and proxy parts may lie anywhere.
+    in_shaping = np.zeros(len(character.vertices), dtype=bool)
+    in_shaping[shaping.ravel()] = True
+    used = np.flatnonzero(in_shaping)
+    remap = np.full(len(in_shaping), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    with clock("ray scene"):
+        # Past a scan's density the surface is clustered to a bounded size (proxy.SCENE_TRIANGLES):
+        # the frame's sums and the Embree scene then cost the same at 300k triangles as at 3M.
+        work = proxy.cluster(character.vertices[used], remap[shaping], proxy.SCENE_TRIANGLES)
+    clustered = len(shaping) > proxy.SCENE_TRIANGLES
     with clock("frame"):
-        fr = frame.detect_frame(character.vertices, shaping, character.up_axis, up=up, forward=fwd, where=where)
+        fr = frame.detect_frame(work.points, work.faces, character.up_axis, up=up, forward=fwd, where=where)
     metres = fr.height * character.meters_per_unit
     if not MIN_HEIGHT_M <= metres <= MAX_HEIGHT_M:
         raise InputError(f"{where}: the character is {metres:.3g} m tall (metersPerUnit {character.meters_per_unit:g}); "
                          "outside 1 mm .. 10 km the file's units must be wrong")
     local = fr.to_local(character.vertices)
-    used = np.unique(shaping)
-    lo, hi = local[used].min(axis=0), local[used].max(axis=0)
+    work_local = fr.to_local(work.points) if clustered else local[used]
+    lo, hi = work_local.min(axis=0), work_local.max(axis=0)
     if max(hi[0] - lo[0], hi[2] - lo[2]) > MAX_SPREAD:
         raise NotHumanoidError(f"{where}: not a humanoid: the meshes spread {max(hi[0] - lo[0], hi[2] - lo[2]):.3g} "
                                f"times the height sideways (a standing character spreads at most {MAX_SPREAD:g})")
-    # The scene holds only the shaping geometry: hidden and proxy parts may lie anywhere.
-    remap = np.full(len(local), -1, dtype=np.int64)
-    remap[used] = np.arange(len(used))
     with clock("ray scene"):
-        scene = RayScene(local[used], remap[shaping])
+        scene = RayScene(work_local, work.faces)
+    if given is not None:
+        return _skin_given(character, fr, local, scene, given, options, clock)
     with clock("silhouette and body map"):
         sil = silhouette.frontal_silhouette(scene, lo, hi)
-    cut = bmap = placement = None
+    attempt: dict = {}  # the reading being tried, for the debug images
     try:
-        with clock("silhouette and body map"):
-            # Each reading cuts the seams it finds (an arm lying against the torso) into a copy of
-            # the mask, and the joints must see those cuts: the frontal grid stays as cast.
-            try:
-                cut, bmap = next(bodymap.readings(sil, where))
-            except AutoRigError as exc:
-                raise type(exc)(f"{where}: not a humanoid: {exc}") from None
-        with clock("slices and joints"):
-            try:
-                placement = joints.place_joints(scene, cut, bmap)
-            except AutoRigError as exc:
-                raise type(exc)(f"{where}: {exc}") from None
+        cut, bmap, placement, verdict, tried = _first_passing_reading(scene, sil, where, clock, attempt)
+    except NotHumanoidError as exc:
+        if "placement" in attempt:
+            # What would have been written, for a benchmark to tell a refused wrong rig from a
+            # false alarm; never written anywhere.
+            exc.refused_skeleton = skeleton.build(fr.to_world(attempt["placement"].positions), fr.forward, fr.up)
+        raise
     finally:
         if options.debug_dir:
             from . import preview
 
-            # Also on failure: the pictures of the stages that ran show why it failed.
-            preview.debug_images(options.debug_dir, sil, cut if cut is not None else sil, bmap, placement,
-                                 local, shaping)
+            # Also on failure: the pictures of the stages that ran (the first reading's, where
+            # several failed) show why it failed.
+            preview.debug_images(options.debug_dir, sil, attempt.get("cut", sil), attempt.get("bmap"),
+                                 attempt.get("placement"), local, shaping)
+    with clock("confidence"):
+        sure = confidence.joint_confidence(placement.positions, scene, bmap, placement, verdict, tried)
+    if options.min_confidence is not None:
+        name, value = sure.weakest()
+        if value < options.min_confidence:
+            raise InputError(f"{where}: refused by --min-confidence {options.min_confidence:g}: the weakest joint, "
+                             f"{name}, has confidence {value:.2f}")
     world = fr.to_world(placement.positions)
     skel = skeleton.build(world, fr.forward, fr.up)
     skin = None
     if options.weights:
-        from . import weights
-
         with clock("weights"):
-            skin = weights.compute_weights(local, character.faces, placement.positions, skel.parents, skel.names,
-                                           scene=scene, max_influences=options.max_influences)
+            # Where every face shapes, the scene's clustering is one of the whole mesh: the proxy starts there.
+            whole = clustered and len(used) == len(local) and bool(character.shaping_faces.all())
+            skin = proxy.compute_weights(local, character.faces, placement.positions, skel.parents, skel.names,
+                                         scene=scene, shaping=character.shaping_faces,
+                                         max_influences=options.max_influences,
+                                         clustered=proxy.Reduced(work_local, work.faces, work.vertex_map) if whole else None)
     diagnostics = {
         "frame": fr.describe(),
         "height": fr.height,
@@ -169,8 +195,82 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
         "armpit_height": {s: float(bmap.armpit[s][1]) for s in bodymap.SIDES},
         "chains": {k: f"{len(c.points)} slices, stopped: {c.stop_reason}" for k, c in placement.chains.items()},
         "body_map": list(bmap.notes) + list(placement.notes),
+        "readings tried": tried,
+        "checks": [c.describe() for c in verdict],
+        "confidence": "weakest joint {} {:.2f}, median {:.2f}".format(*sure.weakest(), float(np.median(sure.values))),
+        "warnings": list(sure.warnings),
     }
     return Rig(character=character, frame=fr, skeleton=skel, weights=skin, diagnostics=diagnostics,
+               confidence=sure.values, checks=verdict, warnings=sure.warnings, timings=clock.seconds)
+
+
+# Readings of the body map tried at most before the character is refused (each costs a skeleton).
+MAX_READINGS = 6
+
+
+def _first_passing_reading(scene, sil, where, clock, attempt):
+    """The first reading of the body map whose skeleton passes every check.
+
+    Returns ``(cut, body_map, placement, checks, readings_tried)``.  A reading the joints cannot
+    follow, or whose skeleton fails a check, gives way to the next; when none passes the character
+    is refused naming what the first reading lacked (the most likely reading's reason is the one a
+    user can act on).  ``attempt`` is filled with the first reading's stages as they are made.
+    """
+    from . import bodymap, checks, joints
+
+    first_error = None
+    tried = 0
+    stream = bodymap.readings(sil, where)
+    with clock("checks"):
+        orientation = checks.face_orientation(scene)
+    while tried < MAX_READINGS:
+        try:
+            with clock("silhouette and body map"):
+                cut, bmap = next(stream)
+        except StopIteration:
+            break
+        except AutoRigError as exc:
+            if first_error is None:
+                first_error = type(exc)(f"{where}: not a humanoid: {exc}")
+            break
+        tried += 1
+        if tried == 1:
+            attempt.update(cut=cut, bmap=bmap)
+        try:
+            with clock("slices and joints"):
+                placement = joints.place_joints(scene, cut, bmap)
+            if tried == 1:
+                attempt["placement"] = placement
+        except AutoRigError as exc:
+            first_error = first_error or type(exc)(f"{where}: {exc}")
+            continue
+        with clock("checks"):
+            verdict = checks.check_skeleton(placement.positions, scene, cut, bmap, joints.arm_region, orientation)
+        bad = checks.failed(verdict)
+        if not bad:
+            attempt.update(cut=cut, bmap=bmap, placement=placement)
+            return cut, bmap, placement, verdict, tried
+        if first_error is None:
+            first_error = bad
+    if isinstance(first_error, list):
+        readings = f"; {tried} readings of the body tried" if tried > 1 else ""
+        raise NotHumanoidError(f"{where}: not a humanoid: {checks.refusal(first_error)}{readings}")
+    raise first_error or RigFailure(f"{where}: the body map offered no reading (internal error)")
+
+
+def _skin_given(character, fr, local, scene, given, options: RigOptions, clock) -> Rig:
+    """--skin-only: weights for the Skeleton on the stage (given.GivenSkeleton), kept as it is."""
+    from . import proxy
+
+    skel = given.skeleton
+    skin = None
+    if options.weights:
+        with clock("weights"):
+            skin = proxy.compute_weights(local, character.faces, fr.to_local(skel.positions), skel.parents,
+                                         skel.names, scene=scene, shaping=character.shaping_faces,
+                                         max_influences=options.max_influences, bones="rigger")
+    return Rig(character=character, frame=fr, skeleton=skel, weights=skin,
+               diagnostics={"frame": fr.describe(), "height": fr.height, "skeleton": given.path},
                timings=clock.seconds)
 
 
@@ -194,7 +294,7 @@ def rig_file(input_path: str, output_path: str, options: RigOptions | None = Non
     if options.prim is not None and not Sdf.Path.IsValidPathString(options.prim):
         raise UsageError(f"{input_path}: --prim {options.prim!r} is not a valid prim path")
     root = stage.GetPrimAtPath(options.prim) if options.prim else stage.GetPseudoRoot()
-    if root and not replace:
+    if root and not replace and not options.skin_only:
         for prim in Usd.PrimRange(root, Usd.TraverseInstanceProxies()):
             if prim.IsA(UsdSkel.Skeleton):
                 raise InputError(
@@ -205,6 +305,14 @@ def rig_file(input_path: str, output_path: str, options: RigOptions | None = Non
     for r in results:
         r.timings["read"] += opened
     start = time.perf_counter()
+    if options.skin_only:
+        from .bindings import write_bindings
+
+        given = results[0].diagnostics["skeleton"]
+        reports = [write_bindings(stage, input_path, output_path, results[0].character, given, results[0].weights,
+                                  flatten=flatten, time=options.time)]
+        results[0].timings["write"] = time.perf_counter() - start
+        return results, reports
     reports = write.write_rigs(stage, input_path, output_path,
                                [(r.character, r.skeleton, r.weights, _record(r)) for r in results],
                                flatten=flatten, replace=replace, time=options.time, profile=profile)

@@ -35,10 +35,14 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
-from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
 from .raycast import RayScene
+from .weights_bones import rigger_bones
+from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid
+from .weights_template import HANGING_SHARE, clavicle_owner, owner_axes, rigid_units, trunk_bones
+from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
+from .weights_voxel import compute_voxel_weights
 
 # Points closer than this are one vertex for the solve (UV and normal seams split vertices; the heat
 # must still flow across them).
@@ -73,17 +77,12 @@ LAYER_VISIBLE_FRACTION = 0.1
 CANDIDATE_BONES = 4
 # Floor on d: a vertex on a bone would otherwise get an infinite H.
 MIN_BONE_DISTANCE = 1e-4
-# Cotangents are clamped to [0, COT_MAX]: negative ones (obtuse angles) would break the M-matrix
-# property (weights could go negative or above 1), huge ones (slivers) ruin the conditioning.
-COT_MAX = 1e3
 # Triangles with less area than this (after welding) are degenerate and left out of the Laplacian.
 MIN_TRIANGLE_AREA = 1e-14
 # A weight below this fraction of its row is dropped before renormalising.
 MIN_WEIGHT = 1e-3
 # Vertices per chunk of the vertex-to-bone distance computation (bounds memory at ~1M vertices).
 _CHUNK = 1 << 15
-# Components with at least this many vertices are factorised alone, the rest together.
-_BATCH_VERTICES = 5000
 
 
 @dataclass(frozen=True)
@@ -110,13 +109,22 @@ def bone_segments(positions, parents, names=None):
 
 
 def compute_weights(vertices, faces, positions, parents, names=None, scene: RayScene | None = None,
-                    max_influences: int = 4) -> SkinWeights:
+                    max_influences: int = 4, laplacian: str = "cotan", contacts: bool = False,
+                    rigid: bool = True, clavicle: bool = True, layers: bool = True, bones: str = "template") -> SkinWeights:
     """Bone-heat skin weights (Baran & Popovic 2007) for every vertex, top ``max_influences`` joints.
 
     ``vertices`` are all bound points (N, 3) and ``faces`` (M, 3) their triangles, in the normalised
     frame; ``scene`` is the shaping geometry used for the visibility test (None: every bone visible).
     Duplicate points are welded for the solve; points in no (non-degenerate) triangle take the
     nearest bone they see (else the nearest) directly.  Every row sums to 1.
+
+    ``laplacian``: "cotan" (clamped cotangents) or "robust" (Sharp & Crane 2020).  ``clavicle``: a
+    template clavicle heats only the top of the shoulder (clavicle_owner).  ``rigid``: separate shells
+    that one bone mostly moves move with it alone (weights_contact.make_rigid).  ``bones``: "template"
+    (bone_segments) or "rigger" for a skeleton we did not make (weights_bones.rigger_bones).  ``layers``:
+    a loose layer hanging from the trunk (a cape, a hood) is heated by trunk bones only.  ``contacts``: points
+    of a shell lying on a larger one take its weights (off by default: benchmarks/weights.py measured
+    the seam gap 37 -> 7.7 % of height but agreement 88.3 -> 86.8 %, deformation 0.555 -> 0.629 %).
     """
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
@@ -127,6 +135,8 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     if max_influences < 1:
         raise ValueError("max_influences must be at least 1")
     starts, ends, owner = bone_segments(positions, parents, names)
+    if bones == "rigger":  # a skeleton we did not make (--skin-only): weights_bones
+        starts, ends, owner = rigger_bones(positions, parents, vertices, faces, names)
     if len(owner) == 0:
         raise ValueError("the skeleton has no bones")
     owners, owner_col = np.unique(owner, return_inverse=True)  # the joints that get weight
@@ -146,6 +156,19 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         normals = _vertex_normals(points, tri, label)
         scene_normals = _scene_normals(scene)
     seg, seg_dist, sight = _nearest_bones(points, normals, starts, ends, scene, scene_normals)
+    trunk = trunk_bones(owner, names) if layers else np.zeros(0, dtype=np.int64)
+    if len(trunk) >= seg.shape[1] and len(tri):
+        # A separate shell with no bone inside it (a cape, a hood, hair) hangs from the trunk: its
+        # bones are the spine's and the head's, not the thighs' its hem reaches down to.
+        # ... if it hangs from there at all: part of it nearest a trunk bone (not a hand's piece).
+        near_trunk = np.bincount(label, weights=np.isin(seg[:, 0], trunk), minlength=label.max() + 1)
+        near_trunk /= np.maximum(np.bincount(label, minlength=label.max() + 1), 1)
+        hanging = loose_shells(points, tri, label, starts, ends) & (near_trunk >= HANGING_SHARE)
+        loose = np.flatnonzero(hanging[label] & active)
+        if len(loose):
+            normal = None if normals is None else normals[loose]
+            sub = _nearest_bones(points[loose], normal, starts[trunk], ends[trunk], scene, scene_normals)
+            seg[loose], seg_dist[loose], sight[loose] = trunk[sub[0]], sub[1], sub[2]
     # A bone much farther than the nearest does not heat the vertex even if it sees it: on top of the
     # head a vertex may see a shoulder through the skull and not the head bone beside it.
     in_range = seg_dist <= VISIBLE_RANGE * seg_dist[:, :1] + 1e-12
@@ -170,19 +193,40 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     shared = use & (seg_dist <= ref[:, None] * SHARED_FACTOR + 1e-12)
     rows = np.broadcast_to(np.arange(len(points))[:, None], shared.shape)[shared]
     share = 1.0 / shared.sum(axis=1)
+    target = clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names if clavicle else None)
     p = sp.csr_matrix(
-        (share[rows], (rows, owner_col[seg[shared]])), shape=(len(points), len(owners))
+        (share[rows], (rows, target[shared])), shape=(len(points), len(owners))
     )  # duplicates (two bones of one owner) are summed
     heat = c / np.maximum(ref, MIN_BONE_DISTANCE) ** 2
 
     w = p.toarray()
     if len(tri):
-        w[active] = _solve_heat(points, tri, active, label, heat, p)
+        coupling = None
+        if contacts:
+            point, corners, bary = contact_pairs(points, tri, label)
+            if len(point):
+                coupling = (point, corners, bary)
+        w[active] = _solve_heat(points, tri, active, label, heat, p, coupling, laplacian)
+        fixed = np.zeros(len(points), dtype=bool)
+        if rigid:
+            fixed = make_rigid(points, tri, label, w, rigid_units(names, owners),
+                               owner_axes(positions, parents, names, owners),
+                               _body_joint(positions, owner, names))
+        if coupling is not None:
+            close_seams(w, *coupling, fixed)
 
     cols, weights = _top_influences(w, p, max_influences)
     # Padding slots (weight 0) point at joint 0 rather than at whatever joint was dropped there.
     indices = np.where(weights > 0, owners[cols], 0).astype(np.int32)
     return SkinWeights(indices[weld], weights[weld])
+
+
+def _body_joint(positions, owner, names):
+    """Where the body is (make_rigid): the joint that owns the most bones (the hips: spine and both
+    legs), not a rigger's root on the floor; None without names (the largest shell is the body)."""
+    if names is None or len(owner) == 0:
+        return None
+    return np.asarray(positions, dtype=np.float64)[np.bincount(owner).argmax()]
 
 
 def _weld(vertices):
@@ -299,54 +343,6 @@ def _nearest_bones(points, normals, starts, ends, scene, scene_normals):
     return seg, dist, sight
 
 
-def _solve_heat(points, tri, active, label, heat, p):
-    """Solve (K + M H) W = M H P on the active vertices; returns W (active vertices, owners).
-
-    Components do not interact, so the system is solved per batch of components (each large one
-    alone, the small ones together) and only for the owners that heat some vertex of the batch: a leg
-    is solved for its four owners, not for all of them, which divides the triangular solves' cost.
-    """
-    idx = np.flatnonzero(active)
-    local = np.full(len(points), -1, dtype=np.int64)
-    local[idx] = np.arange(len(idx))
-    t = local[tri]
-    corner = points[idx][t]  # (m, 3 corners, 3)
-    # Angle at corner i is opposite edge (i+1, i+2); cot = dot / |cross| (|cross| = 2 area).
-    e1 = np.roll(corner, -1, axis=1) - corner
-    e2 = np.roll(corner, -2, axis=1) - corner
-    cross = np.linalg.norm(np.cross(e1, e2), axis=2)
-    cot = np.clip(np.einsum("mik,mik->mi", e1, e2) / cross, 0.0, COT_MAX)
-    i, j = np.roll(t, -1, axis=1).ravel(), np.roll(t, -2, axis=1).ravel()
-    half = 0.5 * cot.ravel()
-    m = len(idx)
-    w = sp.coo_matrix((np.concatenate([half, half]), (np.concatenate([i, j]), np.concatenate([j, i]))),
-                      shape=(m, m)).tocsr()
-    stiffness = sp.diags(np.asarray(w.sum(axis=1)).ravel()) - w
-    # Lumped (barycentric) mass: a third of each incident triangle's area.
-    mass = np.bincount(t.ravel(), weights=np.repeat(cross[:, 0] / 6.0, 3), minlength=m)
-    mh = mass * heat[idx]
-    system = (stiffness + sp.diags(mh)).tocsr()
-    rhs = p[idx].multiply(mh[:, None]).tocsr()
-
-    comp = np.unique(label[idx], return_inverse=True)[1].ravel()
-    size = np.bincount(comp)
-    batch = np.where(size >= _BATCH_VERTICES, np.arange(len(size)), -1)[comp]
-    order = np.argsort(batch, kind="stable")
-    cuts = np.flatnonzero(np.diff(batch[order])) + 1
-    out = np.zeros((m, p.shape[1]))
-    for rows in np.split(order, cuts):
-        block = rhs[rows]
-        cols = np.unique(block.indices)
-        if len(cols) == 0:
-            continue  # cannot happen (every component has heat), but never factor for nothing
-        # Symmetric positive definite, so no pivoting is needed: SuperLU's symmetric mode keeps the
-        # fill-reducing column order on the rows too (a partial-pivoting LU was slower).
-        lu = splu(system[rows][:, rows].tocsc(), permc_spec="COLAMD", diag_pivot_thresh=0.0,
-                  options={"SymmetricMode": True})
-        out[np.ix_(rows, cols)] = lu.solve(block[:, cols].toarray())
-    return np.clip(out, 0.0, None)
-
-
 def _top_influences(w, p, k):
     """Keep the k largest weights per row, drop those under MIN_WEIGHT of the row, renormalise, sort
     descending; returns (owner column indices (n, k), weights (n, k) float32)."""
@@ -368,3 +364,20 @@ def _top_influences(w, p, k):
     weights = np.zeros((len(w), k))
     indices[:, :kk], weights[:, :kk] = top, val
     return indices, weights.astype(np.float32)
+
+
+def _variant(**fixed):
+    def method(*args, **kwargs):
+        return compute_weights(*args, **{**kwargs, **fixed})
+    return method
+
+
+# The weight methods benchmarks/weights.py --method compares (all with compute_weights' signature).
+METHODS = {
+    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False, layers=False),  # as before issue 12
+    "heat-contacts": _variant(contacts=True),
+    "heat": compute_weights,
+    "robust-heat": _variant(laplacian="robust"),
+    "voxel": compute_voxel_weights,
+    "heat-rigger": _variant(bones="rigger"),
+}
