@@ -176,42 +176,43 @@ def _foot(path: np.ndarray, i_crotch: int, direction: int, crotch_y: float, spac
     return int(order[lowest[len(lowest) // 2]])
 
 
-# A sole: the walk down the inside of a leg runs this far sideways (fraction of height: a realistic
-# foot seen from the front is 0.05 wide, a chibi's 0.08) ...
+# A sole: the walk down the inside of a leg runs this far sideways and out, level (fraction of
+# height: a realistic foot seen from the front is 0.05 wide, a chibi's 0.08) ...
 _SOLE_WIDTH = 0.03
-# ... within the lowest share of the way from the lowest point up to the crotch; and whatever the
-# walk reaches after it lower than the sole by this much (fraction of height) is no foot.
-_SOLE_BAND = 0.25
+# ... in the lower half of the way from the lowest point up to the crotch (a foot is at the bottom
+# of its leg); and a tip that the walk reaches after it lower than it by this much (fraction of
+# height) is no foot.
+_SOLE_BAND = 0.5
 _BELOW_SOLE = 0.01
 
 
 def _sole_beside_lower(stretch: np.ndarray, crotch_y: float, spacing: float) -> int | None:
-    """The middle of the leg's first sole, where a part hanging beside the leg reaches lower than
-    the sole without the walk climbing back up first (a hand that hangs to the floor beside short
-    legs, flush with the foot's outer side); else None (the lowest point is the foot).
+    """The middle of the leg's sole where the walk down the inside of the leg (``stretch``, from
+    the crotch) goes on past the sole's outer end down to a tip lower than it (a hand that hangs
+    to the floor or below it beside short legs, flush with the foot's outer side); else None (the
+    lowest point is the foot).
 
-    A leg stands on the floor under the crotch: going down its inside (``stretch``, from the
-    crotch), the walk lands on the sole and runs along it; fingers are narrow tips going on down
-    past the sole's outer end.
+    A leg stands on the floor under the crotch: going down its inside, the walk lands on the sole
+    and runs out along it, level; what goes on lower past the sole's outer end without the walk
+    climbing back up hangs beside the leg.  Not chosen: telling a hand's end from a sole by its
+    flatness (a chibi's slab hand ends in a level run as wide as a foot's).
     """
-    y = stretch[:, 1]
-    low = y.min()
-    band = y <= low + _SOLE_BAND * (crotch_y - low)
+    x, y = stretch[:, 0], stretch[:, 1]
     tol = 1.5 * spacing
     n = len(stretch)
-    i = 0
-    while i < n:  # runs of the stretch, each visited once
-        if not band[i]:
-            i += 1
-            continue
+    runs, i = [], 0
+    while i < n:  # level runs of the stretch, each point visited once
         j = i
         while j + 1 < n and abs(y[j + 1] - y[i]) <= tol:
             j += 1
-        if np.ptp(stretch[i : j + 1, 0]) >= _SOLE_WIDTH:
-            if y[j + 1 :].min(initial=np.inf) < y[i] - _BELOW_SOLE:
-                return (i + j) // 2
-            return None
+        if np.ptp(x[i : j + 1]) >= _SOLE_WIDTH:
+            runs.append((i, j))
         i = j + 1
+    low = y.min()
+    for i, j in runs:  # the first sole the walk lands on
+        outward = abs(x[j] - stretch[0, 0]) > abs(x[i] - stretch[0, 0])
+        if outward and y[i] < crotch_y - _MIN_CROTCH and y[i] <= low + _SOLE_BAND * (crotch_y - low):
+            return (i + j) // 2 if y[j + 1 :].min(initial=np.inf) < y[i] - _BELOW_SOLE else None
     return None
 
 
