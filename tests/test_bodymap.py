@@ -306,7 +306,7 @@ def test_readings_carry_a_stylised_arm_on_above_its_armpit_as_an_alternative(sha
         seen["sil"] = sil
         return readings(sil, where)
 
-    monkeypatch.setattr(pipeline.bodymap, "readings", keep)
+    monkeypatch.setattr(bodymap, "readings", keep)
     pipeline.rig(open_stage(str(variants.cached_variant(asset, 80.0).usda)), pipeline.RigOptions(weights=False))
     monkeypatch.undo()
     found = [b for _, b in bodymap.readings(seen["sil"])]

@@ -157,6 +157,10 @@ def _arm_chain(scene, sil, bmap, side):
     # the barycenters would walk off along the belt.
     in_arm = _within(sil, own)
     inward = march(scene, entry, -out_dir, STEP, until=lambda p: (p - anchor) @ out_dir < 0, within=in_arm, bridge=BRIDGE)
+    # A march that turns back (a cuffed sleeve or a slab hand deflects the fans and the march
+    # follows them round) ends where it turned: past it, the chain is extended straight.
+    inward = _advancing(inward, entry, -out_dir)
+    outward = _advancing(outward, entry, out_dir)
     points = np.concatenate([inward.points[::-1], outward.points])
     slices = tuple(inward.slices[::-1]) + tuple(outward.slices)
     # Where a march stopped short (a shoulder pad, a glove cuff widens the slice), the arm still
@@ -170,6 +174,19 @@ def _arm_chain(scene, sil, bmap, side):
     radius = float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]]))
     points = np.vstack([points[0] - radius * out_dir, points])
     return Chain(points=points, slices=slices, stop_reason=outward.stop_reason), entry
+
+
+def _advancing(chain: Chain, start, direction) -> Chain:
+    """``chain`` up to where it stops advancing along ``direction`` from ``start``: where a point
+    falls back more than a step behind the farthest so far (the march has turned round)."""
+    if len(chain.points) == 0:
+        return chain
+    progress = (chain.points - np.asarray(start)) @ direction
+    back = np.flatnonzero(progress < np.maximum.accumulate(progress) - STEP)
+    if len(back) == 0:
+        return chain
+    k = int(back[0])
+    return Chain(points=chain.points[:k], slices=chain.slices[:k], stop_reason=chain.stop_reason + "; turned back")
 
 
 # The hand starts where the slice perimeter grows by this factor over _HAND_RISE_SPAN of the chain.
