@@ -391,10 +391,7 @@ def _leg_column(sil, foot, y_top) -> float:
 
 def _slits_closed(mask):
     """``mask`` with slits one pixel wide filled (the cuts the body map makes along seams)."""
-    closed = mask.copy()
-    closed[:, 1:-1] |= mask[:, :-2] & mask[:, 2:]
-    closed[1:-1, :] |= mask[:-2, :] & mask[2:, :]
-    return closed
+    return mask | ndimage.binary_closing(mask, structure=np.ones((3, 3)))
 
 
 def _within(sil, mask=None):

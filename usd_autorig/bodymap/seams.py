@@ -134,10 +134,14 @@ def _seams(sil: Silhouette, evidence: np.ndarray, starts, sign: float, crotch_y:
     for seam in seams:
         if _seam_top(sil, seam)[1] <= crotch_y + _ARMPIT_ABOVE_CROTCH:
             continue
-        top = (int(seam[0][-1]) // 3, int(seam[1][-1]) // 3)
-        if top not in by_top or seam[0][0] > by_top[top][0][0]:
-            by_top[top] = seam
-    return sorted(by_top.values(), key=lambda seam: seam[0][0])[:_SEAM_TRIALS]
+        by_top.setdefault((int(seam[0][-1]) // 3, int(seam[1][-1]) // 3), []).append(seam)
+    highest = [max(group, key=lambda seam: seam[0][0]) for group in by_top.values()]
+    # Less likely, after them: the seams from lower starts to the same tops, lowest start first.
+    # Where the hand hangs below the notch over it (down to the floor beside a short leg), the
+    # seam from the notch frees only the arm above it; the one from the sole's end frees the hand.
+    lower = sorted((seam for group in by_top.values() for seam in group if not any(seam is h for h in highest)),
+                   key=lambda seam: seam[0][0])
+    return (sorted(highest, key=lambda seam: seam[0][0]) + lower)[:_SEAM_TRIALS]
 
 
 def _occluder_edges(sil: Silhouette):
