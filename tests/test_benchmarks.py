@@ -283,11 +283,12 @@ def test_issue_3_figures_on_the_characters_and_their_lowered_arm_variants(shared
     refused = summary["refused_by_checks"]
     assert summary["false_alarms"] == [], {n: refused[n] for n in summary["false_alarms"]}
     assert set(summary["failed_names"]) == set(refused), "only the skeleton checks may refuse one"
-    # At most a few: the checks refusing everything would pass the line above.
-    assert len(refused) <= 3, refused
+    # None: the checks refusing everything would pass the line above (measured: 0 of 52 refused,
+    # mean 3.41 %, the largest character mean 8.75 %).
+    assert len(refused) == 0, refused
     assert summary["forward_agreed"] == summary["forward_checked"] == 52 - len(refused)
-    assert summary["mean"] <= 4.0
-    assert summary["max_mean"] <= 10.0, summary["max_mean_name"]
+    assert summary["mean"] <= 3.6
+    assert summary["max_mean"] <= 9.5, summary["max_mean_name"]
 
 
 @pytest.mark.shared
