@@ -157,6 +157,10 @@ def _arm_chain(scene, sil, bmap, side):
     # the barycenters would walk off along the belt.
     in_arm = _within(sil, own)
     inward = march(scene, entry, -out_dir, STEP, until=lambda p: (p - anchor) @ out_dir < 0, within=in_arm, bridge=BRIDGE)
+    # A march that turns back (a cuffed sleeve or a slab hand deflects the fans and the march
+    # follows them round) ends where it turned: past it, the chain is extended straight.
+    inward = _advancing(inward, entry, -out_dir)
+    outward = _advancing(outward, entry, out_dir)
     points = np.concatenate([inward.points[::-1], outward.points])
     slices = tuple(inward.slices[::-1]) + tuple(outward.slices)
     # Where a march stopped short (a shoulder pad, a glove cuff widens the slice), the arm still
@@ -170,6 +174,19 @@ def _arm_chain(scene, sil, bmap, side):
     radius = float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]]))
     points = np.vstack([points[0] - radius * out_dir, points])
     return Chain(points=points, slices=slices, stop_reason=outward.stop_reason), entry
+
+
+def _advancing(chain: Chain, start, direction) -> Chain:
+    """``chain`` up to where it stops advancing along ``direction`` from ``start``: where a point
+    falls back more than a step behind the farthest so far (the march has turned round)."""
+    if len(chain.points) == 0:
+        return chain
+    progress = (chain.points - np.asarray(start)) @ direction
+    back = np.flatnonzero(progress < np.maximum.accumulate(progress) - STEP)
+    if len(back) == 0:
+        return chain
+    k = int(back[0])
+    return Chain(points=chain.points[:k], slices=chain.slices[:k], stop_reason=chain.stop_reason + "; turned back")
 
 
 # The hand starts where the slice perimeter grows by this factor over _HAND_RISE_SPAN of the chain.
@@ -263,7 +280,9 @@ def _leg_chain(scene, sil, bmap, side):
     entry = find_inside(scene, tries, down_dir)
     if entry is None:
         raise NotHumanoidError(f"no inside point found in the {side} leg")
-    down = march(scene, entry, down_dir, STEP, follow=False, within=_within(sil), bridge=BRIDGE)
+    # A seam cut for an arm hanging beside the leg may run over the thigh's edge: the leg goes on
+    # across a slit one pixel wide (the silhouette as cast has none).
+    down = march(scene, entry, down_dir, STEP, follow=False, within=_within(sil, _slits_closed(sil.mask)), bridge=BRIDGE)
     if len(down.points) < _FEET_ONLY:
         up = _leg_up_inside(scene, sil, entry)
         if up is not None:
@@ -368,6 +387,11 @@ def _leg_column(sil, foot, y_top) -> float:
             continue
         lo, hi = runs[int(np.argmax(overlap))]
     return float(sil.x0 + 0.5 * (lo + hi - 1) * sil.spacing)
+
+
+def _slits_closed(mask):
+    """``mask`` with slits one pixel wide filled (the cuts the body map makes along seams)."""
+    return mask | ndimage.binary_closing(mask, structure=np.ones((3, 3)))
 
 
 def _within(sil, mask=None):
