@@ -154,8 +154,13 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     with clock("silhouette and body map"):
         sil = silhouette.frontal_silhouette(scene, lo, hi)
     attempt: dict = {}  # the reading being tried, for the debug images
+    from . import checks
+
+    with clock("checks"):
+        # Once per character: every reading's checks and the confidence read the same parts' volumes.
+        orientation = checks.face_orientation(scene)
     try:
-        cut, bmap, placement, verdict, tried = _first_passing_reading(scene, sil, where, clock, attempt)
+        cut, bmap, placement, verdict, tried = _first_passing_reading(scene, sil, where, clock, attempt, orientation)
     except NotHumanoidError as exc:
         if "placement" in attempt:
             # What would have been written, for a benchmark to tell a refused wrong rig from a
@@ -171,7 +176,7 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
             preview.debug_images(options.debug_dir, sil, attempt.get("cut", sil), attempt.get("bmap"),
                                  attempt.get("placement"), local, shaping)
     with clock("confidence"):
-        sure = confidence.joint_confidence(placement.positions, scene, bmap, placement, verdict, tried)
+        sure = confidence.joint_confidence(placement.positions, scene, bmap, placement, verdict, tried, orientation)
     if options.min_confidence is not None:
         name, value = sure.weakest()
         if value < options.min_confidence:
@@ -208,7 +213,7 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
 MAX_READINGS = 6
 
 
-def _first_passing_reading(scene, sil, where, clock, attempt):
+def _first_passing_reading(scene, sil, where, clock, attempt, orientation):
     """The first reading of the body map whose skeleton passes every check.
 
     Returns ``(cut, body_map, placement, checks, readings_tried)``.  A reading the joints cannot
@@ -221,8 +226,6 @@ def _first_passing_reading(scene, sil, where, clock, attempt):
     first_error = None
     tried = 0
     stream = bodymap.readings(sil, where)
-    with clock("checks"):
-        orientation = checks.face_orientation(scene)
     while tried < MAX_READINGS:
         try:
             with clock("silhouette and body map"):
