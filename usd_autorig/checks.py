@@ -21,7 +21,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from . import template
+from . import template, welding
 from .bodymap import SIDES, BodyMap
 from .raycast import RayScene
 from .silhouette import Silhouette
@@ -106,8 +106,8 @@ def face_orientation(scene: RayScene) -> np.ndarray:
     if len(f) == 0:
         return np.zeros(0)
     # Flat-shaded meshes split every corner: parts are welded by position first.
-    _, weld = np.unique(np.round(scene.vertices, 6), axis=0, return_inverse=True)
-    f = weld.reshape(-1)[f]
+    weld = welding.weld_rounded(scene.vertices, 6)
+    f = weld[f]
     rows = np.repeat(f[:, 0], 2)
     cols = f[:, 1:].ravel()
     graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_v, n_v))

@@ -21,6 +21,8 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.csgraph import connected_components
 
+from . import welding
+
 # Bands of height (fractions) where the feet and the shins are sampled to read the facing.
 _FOOT_BAND = (0.0, 0.04)
 _SHIN_BAND = (0.04, 0.12)
@@ -77,8 +79,7 @@ def face_parts(vertices, faces, low, height, fwd, up) -> tuple[float, int]:
     centroids = tri.mean(axis=1)
     areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     key = np.round(vertices / (1e-4 * height)).astype(np.int64)
-    _, merged = np.unique(key, axis=0, return_inverse=True)
-    merged = merged.ravel()[faces]
+    merged = welding.unique_rows_inverse(key)[faces]
     n = int(merged.max()) + 1
     edges = sparse.coo_matrix((np.ones(3 * len(faces)), (merged.ravel(), np.roll(merged, 1, axis=1).ravel())), shape=(n, n))
     count, label = connected_components(edges, directed=False)
