@@ -4,19 +4,21 @@ Every UsdGeom.Mesh under the chosen root is read (instance proxies included), at
 Visible meshes of purpose default or render *shape* the skeleton; all meshes are *bound*, so that
 hidden and proxy meshes follow the rig too.  Broken geometry is refused, naming the prim and what is
 wrong, never silently repaired: a rig built on repaired geometry would not match the file.
+
+Opening the file (and refusing a broken one) is :mod:`stagefile`'s, telling the characters on one
+stage apart :mod:`characters`'; both are offered here under their old names.
 """
 
 from __future__ import annotations
 
-import os
-import re
-import stat
 from dataclasses import dataclass, field
 
 import numpy as np
-from pxr import Sdf, Tf, Usd, UsdGeom
+from pxr import Sdf, Usd, UsdGeom
 
+from .characters import split_characters, subset  # noqa: F401  (offered here: the reader's public names)
 from .errors import InputError, UsageError
+from .stagefile import open_stage  # noqa: F401
 
 # Below this many points a prim cannot be a character part worth binding on its own; a whole stage
 # below it is refused (issue: "a handful of points").
@@ -59,43 +61,6 @@ class CharacterMesh:
 
     def part_slice(self, index: int) -> slice:
         return slice(int(self.vertex_offsets[index]), int(self.vertex_offsets[index + 1]))
-
-
-def open_stage(path: str) -> Usd.Stage:
-    """Open a stage for reading, with payloads loaded; refuse it in one line if it is broken."""
-    if not os.path.exists(path):
-        raise UsageError(f"{path}: no such file")
-    if os.path.isdir(path):
-        raise UsageError(f"{path}: is a directory, not a USD file")
-    if not stat.S_ISREG(os.stat(path).st_mode):
-        # A pipe or a device would block the read, or never end.
-        raise InputError(f"{path}: not a regular file (a pipe, socket or device)")
-    if os.path.getsize(path) == 0:
-        raise InputError(f"{path}: empty file")
-    extension = os.path.splitext(path)[1].lstrip(".")
-    if not extension or Sdf.FileFormat.FindByExtension(extension) is None:
-        raise InputError(f"{path}: no USD file format reads {('.' + extension) if extension else 'a file without an extension'} "
-                         "(expected .usd, .usda, .usdc or .usdz)")
-    # USD reports through its diagnostic system (printed to stderr); collect instead, so that
-    # a refusal is one line of ours.
-    from pxr import UsdUtils
-
-    diagnostics = UsdUtils.CoalescingDiagnosticDelegate()
-    stage = None
-    try:
-        stage = Usd.Stage.Open(path, Usd.Stage.LoadAll)
-    except Tf.ErrorException as exc:
-        reason = _tf_commentary(exc) or _diagnostic_text(diagnostics)
-        raise InputError(f"{path}: not a readable USD file ({reason})") from None
-    finally:
-        said = _diagnostic_text(diagnostics)
-        del diagnostics
-    if stage is None:
-        raise InputError(f"{path}: not a readable USD file ({said})")
-    problems = [str(e) for e in _composition_errors(stage)]
-    if problems or said:
-        raise InputError(f"{path}: composition errors: {_first_line(problems[0] if problems else said)}")
-    return stage
 
 
 def read_character(
@@ -304,107 +269,3 @@ def triangle_areas(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     cross[:, 1] = ab[:, 2] * ac[:, 0] - ab[:, 0] * ac[:, 2]
     cross[:, 2] = ab[:, 0] * ac[:, 1] - ab[:, 1] * ac[:, 0]
     return 0.5 * np.linalg.norm(cross, axis=1)
-
-
-def _composition_errors(stage: Usd.Stage) -> list:
-    getter = getattr(stage, "GetCompositionErrors", None)
-    return list(getter()) if getter is not None else []
-
-
-def _diagnostic_text(delegate) -> str:
-    """The first USD diagnostic's own words (no C++ function or file:line), or ''."""
-    for item in delegate.TakeUncoalescedDiagnostics():
-        text = item.commentary if hasattr(item, "commentary") else str(item)
-        if text:
-            return _first_line(text)
-    return ""
-
-
-def _tf_commentary(exc) -> str:
-    """USD's reason from a Tf.ErrorException, without the C++ location prefix."""
-    text = " ".join(str(exc).split())
-    for marker in ("Error in ", "Coding Error in ", "Runtime Error in "):
-        if marker in text and " -- " in text:
-            text = text.split(" -- ", 1)[1]
-    # "Error in 'Func' at line N in file F : 'reason'"
-    text = re.sub(r"^.*?Error in '[^']*' at line \d+ in file \S+ : ", "", text)
-    # pxr also adds "(in 'Func' at line N of 'file')" clauses: drop them.
-    text = re.sub(r"\(in '[^']*' at line \d+ of '[^']*'\)", "", text)
-    text = re.sub(r"\s+", " ", text).strip(" -:")
-    return _first_line(text)
-
-
-def _first_line(value) -> str:
-    text = " ".join(str(value).split())
-    return text if len(text) <= 160 else text[:157] + "..."
-
-
-# Parts closer than this (fraction of the stage's height) belong to one body: the gaps between a
-# character's own pieces (eyes, gloves, armour plates) are far smaller than between two characters.
-_SAME_BODY_GAP = 0.02
-# A group of parts at least this tall (fraction of the tallest group) is a character of its own;
-# smaller groups are its props and go with the nearest character.
-_CHARACTER_SIZE = 0.5
-
-
-def split_characters(mesh: CharacterMesh) -> list[CharacterMesh]:
-    """Split a stage's meshes into characters standing apart (each rigged under its own SkelRoot).
-
-    Parts whose bounding boxes, grown by 2 % of the height, touch are one body; bodies at least
-    half as tall as the tallest are characters; smaller bodies (a prop on the floor) and hidden
-    parts join the nearest character.  A stage with one character comes back whole.
-    """
-    up = 1 if mesh.up_axis.upper() == "Y" else 2
-    lo = np.array([p.points_world.min(axis=0) for p in mesh.parts])
-    hi = np.array([p.points_world.max(axis=0) for p in mesh.parts])
-    shaping = np.array([p.shapes_skeleton for p in mesh.parts])
-    height = float(hi[shaping, up].max() - lo[shaping, up].min())
-    grow = _SAME_BODY_GAP * height
-    touch = np.all((lo[:, None] - grow <= hi[None]) & (lo[None] - grow <= hi[:, None]), axis=2)
-    touch &= shaping[:, None] & shaping[None]
-    from scipy.sparse.csgraph import connected_components
-
-    _, label = connected_components(touch, directed=False)
-    bodies = sorted({int(label[i]) for i in np.flatnonzero(shaping)})
-    body_height = {b: float(hi[label == b, up].max() - lo[label == b, up].min()) for b in bodies}
-    tallest = max(body_height.values())
-    characters = [b for b in bodies if body_height[b] >= _CHARACTER_SIZE * tallest]
-    if len(characters) <= 1:
-        return [mesh]
-    centers = 0.5 * (lo + hi)
-    char_lo = np.array([lo[label == b].min(axis=0) for b in characters])
-    char_hi = np.array([hi[label == b].max(axis=0) for b in characters])
-    owner = np.empty(len(mesh.parts), dtype=int)
-    for i in range(len(mesh.parts)):  # parts, a handful to a few hundred
-        if shaping[i] and label[i] in characters:
-            owner[i] = characters.index(int(label[i]))
-        else:
-            gap = np.maximum(0.0, np.maximum(char_lo - centers[i], centers[i] - char_hi))
-            owner[i] = int(np.argmin(np.linalg.norm(gap, axis=1)))
-    return [subset(mesh, np.flatnonzero(owner == k)) for k in range(len(characters))]
-
-
-def subset(mesh: CharacterMesh, part_indices) -> CharacterMesh:
-    """The character made of some of ``mesh``'s parts, in their original order."""
-    parts = tuple(mesh.parts[int(i)] for i in sorted(part_indices))
-    offsets = np.cumsum([0] + [p.point_count for p in parts])
-    return CharacterMesh(
-        parts=parts,
-        vertices=np.concatenate([p.points_world for p in parts]),
-        faces=np.concatenate([p.triangles + offsets[i] for i, p in enumerate(parts)]),
-        shaping_faces=np.concatenate([np.full(len(p.triangles), p.shapes_skeleton) for p in parts]),
-        vertex_offsets=offsets,
-        up_axis=mesh.up_axis,
-        meters_per_unit=mesh.meters_per_unit,
-        root_path=_common_prefix([p.path for p in parts]),
-        source=mesh.source,
-        time=mesh.time,
-        notes=mesh.notes,
-    )
-
-
-def _common_prefix(paths) -> str:
-    common = Sdf.Path(paths[0])
-    for p in paths[1:]:
-        common = common.GetCommonPrefix(Sdf.Path(p))
-    return str(common)
