@@ -18,8 +18,6 @@ Quaternius_Alien and _Skeleton, the face parts _Goblin.
 from __future__ import annotations
 
 import numpy as np
-from scipy import sparse
-from scipy.sparse.csgraph import connected_components
 
 from . import welding
 
@@ -80,6 +78,11 @@ def face_parts(vertices, faces, low, height, fwd, up) -> tuple[float, int]:
     areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     key = np.round(vertices / (1e-4 * height)).astype(np.int64)
     merged = welding.unique_rows_inverse(key)[faces]
+    # Here, not above: the pipeline imports the frame (and so this) before it has opened the input,
+    # and scipy.sparse's import (0.3 CPU s) must not delay the answer to a missing or broken file.
+    from scipy import sparse
+    from scipy.sparse.csgraph import connected_components
+
     n = int(merged.max()) + 1
     edges = sparse.coo_matrix((np.ones(3 * len(faces)), (merged.ravel(), np.roll(merged, 1, axis=1).ravel())), shape=(n, n))
     count, label = connected_components(edges, directed=False)
