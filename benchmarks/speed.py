@@ -18,6 +18,10 @@ count between the subdivided sizes (least squares on log-log, and between the fi
 at or above 300k).  Also printed: how far the subdivided character's joints lie from the original's
 (percent of height; the issue allows 0.5).
 
+The child runs from compiled bytecode, as an installed package does, cached in the cache folder
+(``USD_AUTORIG_SPEED_NO_BYTECODE=1``: compiled afresh each run, as a source checkout under
+PYTHONDONTWRITEBYTECODE is).
+
 ``--quick`` is a fast check: 100k and 300k only, one run, no shared characters.
 """
 
@@ -174,6 +178,12 @@ def run_once(path: Path, out_dir: Path) -> dict:
         timings_file.unlink()
     env = dict(os.environ, USD_AUTORIG_SPEED_TIMINGS=str(timings_file))
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    if not os.environ.get("USD_AUTORIG_SPEED_NO_BYTECODE"):
+        # An installed package runs from compiled bytecode (pip compiles it); a source checkout run
+        # with PYTHONDONTWRITEBYTECODE would compile every module of ours on every run (0.2-0.3 CPU s
+        # here).  The bytecode goes to the cache folder, never into the repository.
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = str(cache_dir() / "pycache")
     start = time.perf_counter()
     child = subprocess.Popen([sys.executable, "-c", _CHILD, str(path), str(out)], env=env,
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -264,8 +274,9 @@ def main(argv=None) -> int:
         return 1
     source = by_name[args.character].usda
     load = os.getloadavg()
+    bytecode = "no bytecode cache" if os.environ.get("USD_AUTORIG_SPEED_NO_BYTECODE") else "bytecode cached"
     print(f"usdautorig IN OUT.usdc as a whole process, median of {runs}; {os.cpu_count()} CPUs, "
-          f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at start")
+          f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at start; {bytecode}")
     print(f"{'input':<28} {'triangles':>9} {'seconds':>7} {'CPU s':>6} {'RSS GB':>6}  (runs)  seconds per stage")
     report = {"runs": runs, "load_at_start": load, "shared": {}, "subdivided": {}}
     failed = 0
