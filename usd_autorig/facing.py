@@ -65,7 +65,15 @@ def feet(centroids, areas, heights, low, height, fwd, up) -> float:
     return float(np.percentile(foot_along, 98) + np.percentile(foot_along, 2)) / height
 
 
-def face_parts(vertices, faces, low, height, fwd, up) -> tuple[float, int]:
+def face_samples(vertices, faces):
+    """Every face's corners (M, 3, 3), centroid (M, 3) and area (M,): what the cues below start
+    from (the frame computes them once and hands them to each)."""
+    tri = vertices[faces]
+    areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    return tri, tri.mean(axis=1), areas
+
+
+def face_parts(vertices, faces, low, height, fwd, up, samples=None) -> tuple[float, int]:
     """Where the face's separate parts lie ahead of the head's middle: their area-weighted mean
     offset along ``fwd`` (0 where they lie on both sides), and how many there are.
 
@@ -73,9 +81,7 @@ def face_parts(vertices, faces, low, height, fwd, up) -> tuple[float, int]:
     along UV seams) small against the body, high up and near the middle sideways: eyes, brows, a
     nose.  The head's middle at a part's height is the middle of the body's depth there.
     """
-    tri = vertices[faces]
-    centroids = tri.mean(axis=1)
-    areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    _, centroids, areas = face_samples(vertices, faces) if samples is None else samples
     key = np.round(vertices / (1e-4 * height)).astype(np.int64)
     merged = welding.unique_rows_inverse(key)[faces]
     # Here, not above: the pipeline imports the frame (and so this) before it has opened the input,
@@ -119,7 +125,7 @@ def face_parts(vertices, faces, low, height, fwd, up) -> tuple[float, int]:
     return float(np.average(offsets, weights=weights)), len(offsets)
 
 
-def throat(vertices, faces, low, height, fwd, up) -> float:
+def throat(vertices, faces, low, height, fwd, up, samples=None) -> float:
     """How much deeper the front of the profile dips in under the head than the back does.
 
     The profile: per row of height, the front-most and back-most surface (percentiles of samples
@@ -128,8 +134,7 @@ def throat(vertices, faces, low, height, fwd, up) -> float:
     that; a side's dip is how far its profile at the neck lies behind the lesser of its reach at
     the head (the chin, the back of the skull) and at the chest (the breast, the shoulder blades).
     """
-    tri = vertices[faces]
-    areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    tri, _, areas = face_samples(vertices, faces) if samples is None else samples
     if areas.sum() <= 0:
         return 0.0
     rng = np.random.default_rng(0)  # the same samples for the same mesh: the rig is repeatable

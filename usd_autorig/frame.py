@@ -96,7 +96,7 @@ def detect_frame(
     """
     up_vec = AXES[up_axis.upper()].copy() if up is None else np.asarray(up, dtype=np.float64)
     up_vec = up_vec / np.linalg.norm(up_vec)
-    centroids, areas = _surface_samples(vertices, faces)
+    centroids, areas, samples = _surface_samples(vertices, faces)
     heights = centroids @ up_vec
     # The extent comes from the vertices themselves: centroids fall short of the soles and the top.
     in_face = np.zeros(len(vertices), dtype=bool)
@@ -126,7 +126,7 @@ def detect_frame(
         side_world = side[0] * e1 + side[1] * e2
         fwd = np.cross(side_world, up_vec)
         fwd /= np.linalg.norm(fwd)
-        fwd, source = _facing(vertices, faces, centroids, areas, heights, low, height, fwd, up_vec,
+        fwd, source = _facing(vertices, faces, samples, centroids, areas, heights, low, height, fwd, up_vec,
                               CONVENTIONAL_FORWARD.get(up_axis.upper()))
     left = np.cross(up_vec, fwd)
     left /= np.linalg.norm(left)
@@ -136,13 +136,13 @@ def detect_frame(
                  up_source=up_source)
 
 
-def _facing(vertices, faces, centroids, areas, heights, low, height, fwd, up, convention):
+def _facing(vertices, faces, samples, centroids, areas, heights, low, height, fwd, up, convention):
     """The sign of ``fwd`` from the first cue that speaks (feet, face parts, throat), else the
     file's convention; and a line that says which decided and whether the others agree."""
     cues = [
         ("feet", facing.feet(centroids, areas, heights, low, height, fwd, up), _WEAK_FEET),
-        ("face parts", facing.face_parts(vertices, faces, low, height, fwd, up)[0], _WEAK_FACE),
-        ("throat", facing.throat(vertices, faces, low, height, fwd, up), _WEAK_THROAT),
+        ("face parts", facing.face_parts(vertices, faces, low, height, fwd, up, samples)[0], _WEAK_FACE),
+        ("throat", facing.throat(vertices, faces, low, height, fwd, up, samples), _WEAK_THROAT),
     ]
     speaking = [(name, value) for name, value, weak in cues if abs(value) >= weak]
     if speaking:
@@ -163,11 +163,12 @@ def _facing(vertices, faces, centroids, areas, heights, low, height, fwd, up, co
 
 
 def _surface_samples(vertices, faces):
-    tri = vertices[faces]
-    centroids = tri.mean(axis=1)
-    areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    """The centroids and areas of the faces of some area, and every face's samples for the facing
+    cues (computed once: each cue would otherwise gather and cross every face again)."""
+    samples = facing.face_samples(vertices, faces)
+    _, centroids, areas = samples
     keep = areas > 0
-    return centroids[keep], areas[keep]
+    return centroids[keep], areas[keep], samples
 
 
 def _plane_basis(normal):
