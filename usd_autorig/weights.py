@@ -38,6 +38,8 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .raycast import RayScene
+from . import weights_band
+from .weights_band import close_by_band, related_owners
 from .weights_bones import rigger_bones
 from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid
 from .weights_template import HANGING_SHARE, clavicle_owner, owner_axes, rigid_units, trunk_bones
@@ -110,7 +112,8 @@ def bone_segments(positions, parents, names=None):
 
 def compute_weights(vertices, faces, positions, parents, names=None, scene: RayScene | None = None,
                     max_influences: int = 4, laplacian: str = "cotan", contacts: bool = False,
-                    rigid: bool = True, clavicle: bool = True, layers: bool = True, bones: str = "template") -> SkinWeights:
+                    rigid: bool = True, clavicle: bool = True, layers: bool = True, bones: str = "template",
+                    band: bool = False) -> SkinWeights:
     """Bone-heat skin weights (Baran & Popovic 2007) for every vertex, top ``max_influences`` joints.
 
     ``vertices`` are all bound points (N, 3) and ``faces`` (M, 3) their triangles, in the normalised
@@ -214,6 +217,9 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
                                _body_joint(positions, owner, names))
         if coupling is not None:
             close_seams(w, *coupling, fixed)
+        elif band:
+            hops = weights_band.BAND_HOPS
+            close_by_band(points, tri, label, w, fixed, None if hops < 0 else related_owners(owners, parents, int(hops)))
 
     cols, weights = _top_influences(w, p, max_influences)
     # Padding slots (weight 0) point at joint 0 rather than at whatever joint was dropped there.
@@ -374,8 +380,9 @@ def _variant(**fixed):
 
 # The weight methods benchmarks/weights.py --method compares (all with compute_weights' signature).
 METHODS = {
-    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False, layers=False),  # as before issue 12
+    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False, layers=False, band=False),  # as before issue 12
     "heat-contacts": _variant(contacts=True),
+    "heat-band": _variant(band=True),
     "heat": compute_weights,
     "robust-heat": _variant(laplacian="robust"),
     "voxel": compute_voxel_weights,
