@@ -546,3 +546,27 @@ def test_rigger_bones_leave_out_a_floor_root_and_ik_controls():
     w = dense(sw)  # every index is a template joint (asserted just above)
     arm = np.arange(len(vertices))[slices["left_arm"]]
     assert (w[arm, J["LeftForeArm"]] > 0.5).sum() > 50
+
+
+def test_buttock_goes_to_the_hips_and_the_front_of_the_thigh_stays():
+    """hip_owner: behind the top of the thigh bone (under the buttock, above the crotch) the hips heat,
+    in front of it and further down the thigh the thigh does."""
+    from usd_autorig.weights import bone_segments
+    from usd_autorig.weights_template import hip_owner
+
+    _, pos = humanoid(T_ARMS)
+    starts, ends, owner = bone_segments(pos, PARENTS, NAMES)
+    owners = np.unique(owner)
+    col = {j: c for c, j in enumerate(owners)}
+    thigh = int(np.flatnonzero((owner == J["LeftUpLeg"]) & np.all(ends == pos[J["LeftLeg"]], axis=1))[0])
+    hip, knee = pos[J["LeftUpLeg"]], pos[J["LeftLeg"]]
+    down = knee - hip
+    points = np.array([hip + 0.1 * down + [0, 0, -0.03],   # the buttock
+                       hip + 0.1 * down + [0, 0, 0.03],    # the groin's front
+                       hip + 0.5 * down + [0, 0, -0.03]])  # the back of the thigh
+    seg = np.full((3, 1), thigh)
+    target = np.full((3, 1), col[J["LeftUpLeg"]])
+    got = hip_owner(points, seg, target.copy(), starts, ends, owner, owners, PARENTS, NAMES, crotch=None)
+    assert got[:, 0].tolist() == [col[J["Hips"]], col[J["LeftUpLeg"]], col[J["LeftUpLeg"]]]
+    below = hip_owner(points, seg, target.copy(), starts, ends, owner, owners, PARENTS, NAMES, crotch=points[0, 1] + 0.01)
+    assert (below[:, 0] == col[J["LeftUpLeg"]]).all()  # under the crotch: no buttock

@@ -42,7 +42,7 @@ from . import weights_band
 from .weights_band import close_by_band, related_owners
 from .weights_bones import rigger_bones
 from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid
-from .weights_template import HANGING_SHARE, clavicle_owner, owner_axes, rigid_units, trunk_bones
+from .weights_template import HANGING_SHARE, clavicle_owner, hip_owner, owner_axes, rigid_units, trunk_bones
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
 from .weights_voxel import compute_voxel_weights
 
@@ -113,7 +113,7 @@ def bone_segments(positions, parents, names=None):
 def compute_weights(vertices, faces, positions, parents, names=None, scene: RayScene | None = None,
                     max_influences: int = 4, laplacian: str = "cotan", contacts: bool = False,
                     rigid: bool = True, clavicle: bool = True, layers: bool = True, bones: str = "template",
-                    band: bool = False) -> SkinWeights:
+                    band: bool = False, hips: bool = True) -> SkinWeights:
     """Bone-heat skin weights (Baran & Popovic 2007) for every vertex, top ``max_influences`` joints.
 
     ``vertices`` are all bound points (N, 3) and ``faces`` (M, 3) their triangles, in the normalised
@@ -197,6 +197,9 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     rows = np.broadcast_to(np.arange(len(points))[:, None], shared.shape)[shared]
     share = 1.0 / shared.sum(axis=1)
     target = clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names if clavicle else None)
+    if hips and bones == "template":
+        target = hip_owner(points, seg, target, starts, ends, owner, owners, parents, names,
+                           _crotch_height(positions, owner, names, scene))
     p = sp.csr_matrix(
         (share[rows], (rows, target[shared])), shape=(len(points), len(owners))
     )  # duplicates (two bones of one owner) are summed
@@ -233,6 +236,16 @@ def _body_joint(positions, owner, names):
     if names is None or len(owner) == 0:
         return None
     return np.asarray(positions, dtype=np.float64)[np.bincount(owner).argmax()]
+
+
+def _crotch_height(positions, owner, names, scene):
+    """Where the legs part: the first surface straight down from the hips joint (None without a scene
+    or when nothing is hit)."""
+    hips = _body_joint(positions, owner, names)
+    if scene is None or hips is None:
+        return None
+    hit = scene.first_hits(hips[None], np.array([[0.0, -1.0, 0.0]]), np.array([1.0]))
+    return float(hips[1] - hit.distance[0]) if np.isfinite(hit.distance[0]) else None
 
 
 def _weld(vertices):
@@ -380,7 +393,7 @@ def _variant(**fixed):
 
 # The weight methods benchmarks/weights.py --method compares (all with compute_weights' signature).
 METHODS = {
-    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False, layers=False, band=False),  # as before issue 12
+    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False, layers=False, band=False, hips=False),  # as before issue 12
     "heat-contacts": _variant(contacts=True),
     "heat-band": _variant(band=True),
     "heat": compute_weights,

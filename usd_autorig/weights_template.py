@@ -89,3 +89,49 @@ def owner_axes(positions, parents, names, owners):
         end.append(positions[main])
         open_end.append(len(kids) == 1 and not has_child[main])
     return np.array(start), np.array(end), np.array(open_end)
+
+
+# Template thigh joints (hip_owner).
+THIGHS = ("LeftUpLeg", "RightUpLeg")
+# The buttock: points behind the thigh bone's top this fraction of its length are the hips' (the
+# gluteal fold, where artists end the hips at the back, sits about a fifth of the way to the knee)...
+BUTTOCK_SPAN = 0.2
+# ... and no lower than the crotch (the fold meets it there), when the crotch is known.
+# The side of the hip: points of the hips' bone to a thigh beyond this fraction of it, towards the
+# thigh joint, in front of or beside it, are the thigh's (the groin crease runs from the crotch up
+# to the side of the pelvis).  Negative: off.
+GROIN_FROM = -1.0
+
+
+def hip_owner(points, seg, target, starts, ends, owner, owners, parents, names, crotch=None):
+    """(n, k) owner columns with the hips/thigh boundary where artists paint it (in place on ``target``,
+    which clavicle_owner made): the buttock, behind the top of the thigh bone and above ``crotch``
+    (its height, None: unknown), is the hips'; template bones only (a segment per child joint,
+    weights.bone_segments)."""
+    if names is None:
+        return target
+    parents = np.asarray(parents)
+    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    col = {j: c for c, j in enumerate(owners)}
+    child = np.flatnonzero(parents >= 0)
+    if len(child) != len(owner):
+        return target
+    for b in range(len(owner)):
+        hit = seg == b
+        if not hit.any():
+            continue
+        rows, slot = np.nonzero(hit)
+        axis = ends[b] - starts[b]
+        t = np.clip((points[rows] - starts[b]) @ axis / max(axis @ axis, 1e-300), 0.0, 1.0)
+        on_axis = starts[b] + t[:, None] * axis
+        if leaf[owner[b]] in THIGHS and parents[owner[b]] in col:
+            # Along the bone (not beyond its top, the side of the pelvis above the joint) and behind it.
+            along = (points[rows] - starts[b]) @ axis > 0
+            buttock = along & (t < BUTTOCK_SPAN) & (points[rows, 2] < on_axis[:, 2])
+            if crotch is not None:
+                buttock &= points[rows, 1] > crotch
+            target[rows[buttock], slot[buttock]] = col[parents[owner[b]]]
+        elif leaf[child[b]] in THIGHS and child[b] in col and GROIN_FROM >= 0:
+            side = (t > GROIN_FROM) & (points[rows, 2] >= on_axis[:, 2] - 0.0)
+            target[rows[side], slot[side]] = col[child[b]]
+    return target
