@@ -97,9 +97,9 @@ THIGHS = ("LeftUpLeg", "RightUpLeg")
 # gluteal fold, where artists end the hips at the back, sits about a fifth of the way to the knee)...
 BUTTOCK_SPAN = 0.2
 # ... and no lower than the crotch (the fold meets it there), when the crotch is known.
-# The side of the hip: points of the hips' bone to a thigh beyond this fraction of it, towards the
-# thigh joint, in front of or beside it, are the thigh's (the groin crease runs from the crotch up
-# to the side of the pelvis).  Negative: off.
+# The side of the hip: points of the hips' bone to a thigh projecting beyond this fraction of it (1:
+# beyond the thigh joint, the side of the pelvis) would be the thigh's.  Off (-1): measured at 1.0,
+# coarse 89.7 -> 89.5 % (Quaternius' artists paint the pelvis' side as thigh, KayKit's as hips).
 GROIN_FROM = -1.0
 
 
@@ -132,6 +132,7 @@ def hip_owner(points, seg, target, starts, ends, owner, owners, parents, names, 
                 buttock &= points[rows, 1] > crotch
             target[rows[buttock], slot[buttock]] = col[parents[owner[b]]]
         elif leaf[child[b]] in THIGHS and child[b] in col and GROIN_FROM >= 0:
-            side = (t > GROIN_FROM) & (points[rows, 2] >= on_axis[:, 2] - 0.0)
+            raw = (points[rows] - starts[b]) @ axis / max(axis @ axis, 1e-300)
+            side = raw > GROIN_FROM
             target[rows[side], slot[side]] = col[child[b]]
     return target
