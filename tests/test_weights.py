@@ -570,3 +570,23 @@ def test_buttock_goes_to_the_hips_and_the_front_of_the_thigh_stays():
     assert got[:, 0].tolist() == [col[J["Hips"]], col[J["LeftUpLeg"]], col[J["LeftUpLeg"]]]
     below = hip_owner(points, seg, target.copy(), starts, ends, owner, owners, PARENTS, NAMES, crotch=points[0, 1] + 0.01)
     assert (below[:, 0] == col[J["LeftUpLeg"]]).all()  # under the crotch: no buttock
+
+
+def test_a_flap_beside_a_limb_sees_its_bone_across_the_gap(monkeypatch):
+    """A closed flap (a holster) hanging beside a limb: its outer points' rays to the limb's bone leave
+    the flap and enter the limb across a gap of air, then reach the bone (ACROSS_GAP); with the gap
+    crossing off they see nothing (HIDDEN)."""
+    import usd_autorig.weights as W
+
+    limb = box((-0.05, 0.0, -0.05), (0.05, 0.4, 0.05))
+    flap = box((0.07, 0.1, -0.03), (0.09, 0.3, 0.03))
+    vertices, faces, _ = concatenate({"limb": limb, "flap": flap})
+    scene = RayScene(vertices, faces)
+    starts, ends = np.array([[0.0, 0.0, 0.0]]), np.array([[0.0, 0.4, 0.0]])
+    outer = np.array([[0.09, 0.2, 0.0]])  # on the flap's outer face, its inward normal towards the bone
+    normal = np.array([[1.0, 0.0, 0.0]])
+    normals = W._scene_normals(scene)
+    sight = W._nearest_bones(outer, normal, starts, ends, scene, normals)[2]
+    assert sight[0, 0] == W.ACROSS_GAP
+    monkeypatch.setattr(W, "CROSS_GAPS", False)
+    assert W._nearest_bones(outer, normal, starts, ends, scene, normals)[2][0, 0] == W.HIDDEN

@@ -56,7 +56,9 @@ RAY_OFFSET = 1e-4
 # nearest bone's distance (Pinocchio: 1.0001, the nearest only; beyond it diffusion decides).
 VISIBLE_RANGE = 2.0
 # What a vertex's ray to a candidate bone found (_nearest_bones).
-HIDDEN, CLEAR, THROUGH_SKIN = 0, 1, 2
+HIDDEN, CLEAR, THROUGH_SKIN, ACROSS_GAP = 0, 1, 2, 3
+# Whether a ray that leaves a surface may cross the gap into another and on to its bone (_across_gap).
+CROSS_GAPS = True
 # Half-angle (degrees) of the cone about the inward normal in which a vertex's bone must lie
 # (Pinocchio's vectorInCone uses 60).
 BEHIND_CONE = 60.0
@@ -190,6 +192,14 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         seeing = np.bincount(label[active], weights=seen[active], minlength=len(counts))
         layer = seeing < LAYER_VISIBLE_FRACTION * np.maximum(counts, 1)
         c = np.where(active & layer[label], C_VISIBLE, c)
+        # Across a gap, last: a flap of a surface that sees its bones (a holster hanging beside the
+        # thigh) sees the limb's bone across the air; a loose part that sees none (a layer, heated
+        # by its nearest bones above) is left as it is.
+        across = (sight == ACROSS_GAP) & in_range & ~seen[:, None] & ~layer[label][:, None]
+        visible = visible | across
+        now = across.any(axis=1)
+        c = np.where(now, C_VISIBLE, c)
+        seen = seen | now
 
     # The bones a vertex is heated by: the nearest it sees and those within SHARED_FACTOR of it; a
     # vertex that sees none is heated by its nearest bones regardless of visibility.
@@ -360,8 +370,41 @@ def _nearest_bones(points, normals, starts, ends, scene, scene_normals):
             enters = np.zeros(len(u), dtype=bool)
             enters[hit] = np.einsum("mk,mk->m", u[hit], scene_normals[hits.triangle[hit]]) < 0
             ok[cast] = np.where(hit, np.where(enters, THROUGH_SKIN, HIDDEN), CLEAR)
+            if CROSS_GAPS:  # only for points that see no bone otherwise (the only ones it can change)
+                blind = ~((ok == CLEAR) | (ok == THROUGH_SKIN)).any(axis=1)
+                leaves = np.flatnonzero(hit & ~enters & blind[np.nonzero(cast)[0]])
+                if len(leaves):
+                    sub = ok[cast]
+                    sub[leaves] = _across_gap(scene, scene_normals, origin[leaves], u[leaves],
+                                              hits.distance[leaves], length[cast][leaves])
+                    ok[cast] = sub
         sight[lo:lo + len(v)] = ok
     return seg, dist, sight
+
+
+def _across_gap(scene, scene_normals, origin, u, first, length):
+    """ACROSS_GAP where a ray that left a surface at ``first`` enters another next and then reaches its
+    bone unblocked (a holster or a flap hanging beside the thigh: its bone lies across a gap of air,
+    inside the limb the flap hangs on), else HIDDEN."""
+    out = np.full(len(u), HIDDEN, dtype=np.int8)
+    # ``first`` was measured from RAY_OFFSET along the ray (as _nearest_bones casts): past the hit.
+    start = origin + u * (first + 2 * RAY_OFFSET)[:, None]
+    rest = length - first - 2 * RAY_OFFSET
+    go = rest > RAY_OFFSET
+    if not go.any():
+        return out
+    idx = np.flatnonzero(go)
+    second = scene.first_hits(start[idx], u[idx], rest[idx])
+    into = second.hit.copy()
+    into[second.hit] = np.einsum("mk,mk->m", u[idx][second.hit], scene_normals[second.triangle[second.hit]]) < 0
+    idx, d2 = idx[into], second.distance[into]
+    if not len(idx):
+        return out
+    start2 = start[idx] + u[idx] * (d2 + RAY_OFFSET)[:, None]
+    rest2 = rest[idx] - d2 - RAY_OFFSET
+    third = scene.first_hits(start2, u[idx], np.maximum(rest2, RAY_OFFSET))
+    out[idx[~third.hit | (rest2 <= RAY_OFFSET)]] = ACROSS_GAP
+    return out
 
 
 def _top_influences(w, p, k):
