@@ -131,7 +131,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     of a shell lying on a larger one take its weights (off by default: benchmarks/weights.py measured
     the seam gap 37 -> 7.7 % of height but agreement 88.3 -> 86.8 %, deformation 0.555 -> 0.629 %).
     ``band``: the contact band instead (weights_band; off by default: seam 41 -> 4.8 %, agreement
-    89.7 -> 88.5 %).  ``hips``: the buttock heats the hips (weights_template.hip_owner).
+    89.9 -> 88.6 %).  ``hips``: the buttock heats the hips (weights_template.hip_owner).
     """
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
