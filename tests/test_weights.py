@@ -473,6 +473,24 @@ def test_seam_between_two_shells_stays_closed():
     assert opened > 2 * closed  # the seam the contacts close
 
 
+def test_contact_band_closes_the_seam_and_keeps_the_rest():
+    """The same head on its neck with the contact band (weights_band): the seam stays closed, and the
+    head's points away from the band keep the weights of its own solve."""
+    parts, pos = humanoid(T_ARMS)
+    vertices, faces, _ = concatenate({k: parts[k] for k in ("torso", "neck", "head")})
+    scene = RayScene(vertices, faces)
+    nod = subtree_turn(pos, "Head", rotation_x(30))
+    banded = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, band=True)
+    loose = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, band=False)
+    check_valid(banded, len(vertices))
+    opened, closed = seam_gap(vertices, faces, loose, nod), seam_gap(vertices, faces, banded, nod)
+    assert closed < 0.005 and opened > 2 * closed
+    top = vertices[:, 1] > pos[J["Head"], 1] + 0.05  # the crown, far from the neck
+    assert top.sum() > 20
+    np.testing.assert_allclose(banded.weights[top], loose.weights[top], atol=1e-6)
+    np.testing.assert_array_equal(banded.indices[top], loose.indices[top])
+
+
 def test_rigid_prop_moves_with_its_bone():
     """A box held in the left hand (a separate shell) moves with the hand alone, rigidly."""
     parts, pos = humanoid(T_ARMS)
@@ -528,3 +546,47 @@ def test_rigger_bones_leave_out_a_floor_root_and_ik_controls():
     w = dense(sw)  # every index is a template joint (asserted just above)
     arm = np.arange(len(vertices))[slices["left_arm"]]
     assert (w[arm, J["LeftForeArm"]] > 0.5).sum() > 50
+
+
+def test_buttock_goes_to_the_hips_and_the_front_of_the_thigh_stays():
+    """hip_owner: behind the top of the thigh bone (under the buttock, above the crotch) the hips heat,
+    in front of it and further down the thigh the thigh does."""
+    from usd_autorig.weights import bone_segments
+    from usd_autorig.weights_template import hip_owner
+
+    _, pos = humanoid(T_ARMS)
+    starts, ends, owner = bone_segments(pos, PARENTS, NAMES)
+    owners = np.unique(owner)
+    col = {j: c for c, j in enumerate(owners)}
+    thigh = int(np.flatnonzero((owner == J["LeftUpLeg"]) & np.all(ends == pos[J["LeftLeg"]], axis=1))[0])
+    hip, knee = pos[J["LeftUpLeg"]], pos[J["LeftLeg"]]
+    down = knee - hip
+    points = np.array([hip + 0.1 * down + [0, 0, -0.03],   # the buttock
+                       hip + 0.1 * down + [0, 0, 0.03],    # the groin's front
+                       hip + 0.5 * down + [0, 0, -0.03]])  # the back of the thigh
+    seg = np.full((3, 1), thigh)
+    target = np.full((3, 1), col[J["LeftUpLeg"]])
+    got = hip_owner(points, seg, target.copy(), starts, ends, owner, owners, PARENTS, NAMES, crotch=None)
+    assert got[:, 0].tolist() == [col[J["Hips"]], col[J["LeftUpLeg"]], col[J["LeftUpLeg"]]]
+    below = hip_owner(points, seg, target.copy(), starts, ends, owner, owners, PARENTS, NAMES, crotch=points[0, 1] + 0.01)
+    assert (below[:, 0] == col[J["LeftUpLeg"]]).all()  # under the crotch: no buttock
+
+
+def test_a_flap_beside_a_limb_sees_its_bone_across_the_gap(monkeypatch):
+    """A closed flap (a holster) hanging beside a limb: its outer points' rays to the limb's bone leave
+    the flap and enter the limb across a gap of air, then reach the bone (ACROSS_GAP); with the gap
+    crossing off they see nothing (HIDDEN)."""
+    import usd_autorig.weights as W
+
+    limb = box((-0.05, 0.0, -0.05), (0.05, 0.4, 0.05))
+    flap = box((0.07, 0.1, -0.03), (0.09, 0.3, 0.03))
+    vertices, faces, _ = concatenate({"limb": limb, "flap": flap})
+    scene = RayScene(vertices, faces)
+    starts, ends = np.array([[0.0, 0.0, 0.0]]), np.array([[0.0, 0.4, 0.0]])
+    outer = np.array([[0.09, 0.2, 0.0]])  # on the flap's outer face, its inward normal towards the bone
+    normal = np.array([[1.0, 0.0, 0.0]])
+    normals = W._scene_normals(scene)
+    sight = W._nearest_bones(outer, normal, starts, ends, scene, normals)[2]
+    assert sight[0, 0] == W.ACROSS_GAP
+    monkeypatch.setattr(W, "CROSS_GAPS", False)
+    assert W._nearest_bones(outer, normal, starts, ends, scene, normals)[2][0, 0] == W.HIDDEN

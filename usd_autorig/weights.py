@@ -38,9 +38,11 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .raycast import RayScene
+from . import weights_band
+from .weights_band import close_by_band, related_owners
 from .weights_bones import rigger_bones
 from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid
-from .weights_template import HANGING_SHARE, clavicle_owner, owner_axes, rigid_units, trunk_bones
+from .weights_template import HANGING_SHARE, clavicle_owner, hip_owner, owner_axes, rigid_units, trunk_bones
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
 from .weights_voxel import compute_voxel_weights
 
@@ -54,7 +56,9 @@ RAY_OFFSET = 1e-4
 # nearest bone's distance (Pinocchio: 1.0001, the nearest only; beyond it diffusion decides).
 VISIBLE_RANGE = 2.0
 # What a vertex's ray to a candidate bone found (_nearest_bones).
-HIDDEN, CLEAR, THROUGH_SKIN = 0, 1, 2
+HIDDEN, CLEAR, THROUGH_SKIN, ACROSS_GAP = 0, 1, 2, 3
+# Whether a ray that leaves a surface may cross the gap into another and on to its bone (_across_gap).
+CROSS_GAPS = True
 # Half-angle (degrees) of the cone about the inward normal in which a vertex's bone must lie
 # (Pinocchio's vectorInCone uses 60).
 BEHIND_CONE = 60.0
@@ -110,7 +114,8 @@ def bone_segments(positions, parents, names=None):
 
 def compute_weights(vertices, faces, positions, parents, names=None, scene: RayScene | None = None,
                     max_influences: int = 4, laplacian: str = "cotan", contacts: bool = False,
-                    rigid: bool = True, clavicle: bool = True, layers: bool = True, bones: str = "template") -> SkinWeights:
+                    rigid: bool = True, clavicle: bool = True, layers: bool = True, bones: str = "template",
+                    band: bool = False, hips: bool = True) -> SkinWeights:
     """Bone-heat skin weights (Baran & Popovic 2007) for every vertex, top ``max_influences`` joints.
 
     ``vertices`` are all bound points (N, 3) and ``faces`` (M, 3) their triangles, in the normalised
@@ -125,6 +130,8 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     a loose layer hanging from the trunk (a cape, a hood) is heated by trunk bones only.  ``contacts``: points
     of a shell lying on a larger one take its weights (off by default: benchmarks/weights.py measured
     the seam gap 37 -> 7.7 % of height but agreement 88.3 -> 86.8 %, deformation 0.555 -> 0.629 %).
+    ``band``: the contact band instead (weights_band; off by default: seam 41 -> 4.8 %, agreement
+    89.9 -> 88.6 %).  ``hips``: the buttock heats the hips (weights_template.hip_owner).
     """
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
@@ -185,6 +192,14 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         seeing = np.bincount(label[active], weights=seen[active], minlength=len(counts))
         layer = seeing < LAYER_VISIBLE_FRACTION * np.maximum(counts, 1)
         c = np.where(active & layer[label], C_VISIBLE, c)
+        # Across a gap, last: a flap of a surface that sees its bones (a holster hanging beside the
+        # thigh) sees the limb's bone across the air; a loose part that sees none (a layer, heated
+        # by its nearest bones above) is left as it is.
+        across = (sight == ACROSS_GAP) & in_range & ~seen[:, None] & ~layer[label][:, None]
+        visible = visible | across
+        now = across.any(axis=1)
+        c = np.where(now, C_VISIBLE, c)
+        seen = seen | now
 
     # The bones a vertex is heated by: the nearest it sees and those within SHARED_FACTOR of it; a
     # vertex that sees none is heated by its nearest bones regardless of visibility.
@@ -194,6 +209,9 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     rows = np.broadcast_to(np.arange(len(points))[:, None], shared.shape)[shared]
     share = 1.0 / shared.sum(axis=1)
     target = clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names if clavicle else None)
+    if hips and bones == "template":
+        target = hip_owner(points, seg, target, starts, ends, owner, owners, parents, names,
+                           _crotch_height(positions, owner, names, scene))
     p = sp.csr_matrix(
         (share[rows], (rows, target[shared])), shape=(len(points), len(owners))
     )  # duplicates (two bones of one owner) are summed
@@ -214,6 +232,9 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
                                _body_joint(positions, owner, names))
         if coupling is not None:
             close_seams(w, *coupling, fixed)
+        elif band:
+            hops = weights_band.BAND_HOPS
+            close_by_band(points, tri, label, w, fixed, None if hops < 0 else related_owners(owners, parents, int(hops)))
 
     cols, weights = _top_influences(w, p, max_influences)
     # Padding slots (weight 0) point at joint 0 rather than at whatever joint was dropped there.
@@ -227,6 +248,16 @@ def _body_joint(positions, owner, names):
     if names is None or len(owner) == 0:
         return None
     return np.asarray(positions, dtype=np.float64)[np.bincount(owner).argmax()]
+
+
+def _crotch_height(positions, owner, names, scene):
+    """Where the legs part: the first surface straight down from the hips joint (None without a scene
+    or when nothing is hit)."""
+    hips = _body_joint(positions, owner, names)
+    if scene is None or hips is None:
+        return None
+    hit = scene.first_hits(hips[None], np.array([[0.0, -1.0, 0.0]]), np.array([1.0]))
+    return float(hips[1] - hit.distance[0]) if np.isfinite(hit.distance[0]) else None
 
 
 def _weld(vertices):
@@ -339,8 +370,41 @@ def _nearest_bones(points, normals, starts, ends, scene, scene_normals):
             enters = np.zeros(len(u), dtype=bool)
             enters[hit] = np.einsum("mk,mk->m", u[hit], scene_normals[hits.triangle[hit]]) < 0
             ok[cast] = np.where(hit, np.where(enters, THROUGH_SKIN, HIDDEN), CLEAR)
+            if CROSS_GAPS:  # only for points that see no bone otherwise (the only ones it can change)
+                blind = ~((ok == CLEAR) | (ok == THROUGH_SKIN)).any(axis=1)
+                leaves = np.flatnonzero(hit & ~enters & blind[np.nonzero(cast)[0]])
+                if len(leaves):
+                    sub = ok[cast]
+                    sub[leaves] = _across_gap(scene, scene_normals, origin[leaves], u[leaves],
+                                              hits.distance[leaves], length[cast][leaves])
+                    ok[cast] = sub
         sight[lo:lo + len(v)] = ok
     return seg, dist, sight
+
+
+def _across_gap(scene, scene_normals, origin, u, first, length):
+    """ACROSS_GAP where a ray that left a surface at ``first`` enters another next and then reaches its
+    bone unblocked (a holster or a flap hanging beside the thigh: its bone lies across a gap of air,
+    inside the limb the flap hangs on), else HIDDEN."""
+    out = np.full(len(u), HIDDEN, dtype=np.int8)
+    # ``first`` was measured from RAY_OFFSET along the ray (as _nearest_bones casts): past the hit.
+    start = origin + u * (first + 2 * RAY_OFFSET)[:, None]
+    rest = length - first - 2 * RAY_OFFSET
+    go = rest > RAY_OFFSET
+    if not go.any():
+        return out
+    idx = np.flatnonzero(go)
+    second = scene.first_hits(start[idx], u[idx], rest[idx])
+    into = second.hit.copy()
+    into[second.hit] = np.einsum("mk,mk->m", u[idx][second.hit], scene_normals[second.triangle[second.hit]]) < 0
+    idx, d2 = idx[into], second.distance[into]
+    if not len(idx):
+        return out
+    start2 = start[idx] + u[idx] * (d2 + RAY_OFFSET)[:, None]
+    rest2 = rest[idx] - d2 - RAY_OFFSET
+    third = scene.first_hits(start2, u[idx], np.maximum(rest2, RAY_OFFSET))
+    out[idx[~third.hit | (rest2 <= RAY_OFFSET)]] = ACROSS_GAP
+    return out
 
 
 def _top_influences(w, p, k):
@@ -374,8 +438,9 @@ def _variant(**fixed):
 
 # The weight methods benchmarks/weights.py --method compares (all with compute_weights' signature).
 METHODS = {
-    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False, layers=False),  # as before issue 12
+    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False, layers=False, band=False, hips=False),  # as before issue 12
     "heat-contacts": _variant(contacts=True),
+    "heat-band": _variant(band=True),
     "heat": compute_weights,
     "robust-heat": _variant(laplacian="robust"),
     "voxel": compute_voxel_weights,
