@@ -1,0 +1,150 @@
+"""Arm chains and wrists: the paper's march from inside the arm out to the hand tip and back to the
+armpit's cross-section, the shoulder joint inside the shoulder, the wrist where the slices widen
+into the hand (else the template's ratio)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+from skimage.draw import polygon
+
+from .bodymap import SIGN
+from .errors import NotHumanoidError
+from .joints_march import BRIDGE, STEP, _extend, _within
+from .silhouette import nearest_run
+from .slices import Chain, find_inside, march
+
+# Pixels by which an arm's march may stray outside the arm's own region (its closing line at the
+# armpit is straight, the barycenters of a round shoulder are not).
+_REGION_MARGIN = 3
+
+
+def _arm_chain(scene, sil, bmap, side):
+    """The paper's arm march: from an entry inside the arm, out to the tip, then back to the armpit."""
+    armpit, tip = bmap.armpit[side], bmap.hand[side]
+    out_dir = np.array([tip[0] - armpit[0], tip[1] - armpit[1], 0.0])
+    out_dir /= np.linalg.norm(out_dir)
+    # Entry: the middle of the arm; where that falls in a gap between parts, the nearest point
+    # along the arm whose fan is inside.
+    tries = []
+    region = arm_region(sil, bmap, side)
+    for t in (0.5, 0.4, 0.6, 0.3, 0.7, 0.25, 0.8):
+        e2 = _across_center(sil, armpit + t * (tip - armpit), tip - armpit, region)
+        tries.append([e2[0], e2[1], sil.mid_depth(*e2)])
+    entry = find_inside(scene, np.array(tries), out_dir)
+    if entry is None:
+        raise NotHumanoidError(f"no inside point found in the {side} arm")
+    own = ndimage.binary_dilation(region, iterations=_REGION_MARGIN)
+    outward = march(scene, entry, out_dir, STEP, within=_within(sil), bridge=BRIDGE)
+    if len(outward.points) == 0:
+        # The first barycenter of an arm a few pixels wide may fall on the slit the body map cut
+        # beside it: the arm's own region reaches over the slit.
+        outward = march(scene, entry, out_dir, STEP, within=_within(sil, sil.mask | own), bridge=BRIDGE)
+    if len(outward.points) == 0:
+        raise NotHumanoidError(f"the {side} arm could not be followed from its entry point ({outward.stop_reason})")
+    # A short march (a glove or a bracer of its own with a gap before it) is prolonged to the
+    # hand tip below; the silhouette vouches for the arm's extent.
+    anchor = np.array([armpit[0], armpit[1], entry[2]])
+    # Back in toward the body the march stays in the arm's own part of the silhouette: where a
+    # hanging arm runs into the torso's shells behind a belt, the fans reach into the torso and
+    # the barycenters would walk off along the belt.
+    in_arm = _within(sil, own)
+    inward = march(scene, entry, -out_dir, STEP, until=lambda p: (p - anchor) @ out_dir < 0, within=in_arm, bridge=BRIDGE)
+    # A march that turns back (a cuffed sleeve or a slab hand deflects the fans and the march
+    # follows them round) ends where it turned: past it, the chain is extended straight.
+    inward = _advancing(inward, entry, -out_dir)
+    outward = _advancing(outward, entry, out_dir)
+    points = np.concatenate([inward.points[::-1], outward.points])
+    slices = tuple(inward.slices[::-1]) + tuple(outward.slices)
+    # Where a march stopped short (a shoulder pad, a glove cuff widens the slice), the arm still
+    # runs from the armpit's cross-section to the hand tip, as the silhouette shows: extend the
+    # chain straight to both.
+    tip3 = np.array([tip[0], tip[1], points[-1][2]])
+    points = _extend(points, anchor, out_dir, at_start=True, min_gap=2 * STEP)
+    points = _extend(points, tip3, out_dir, at_start=False, min_gap=2 * STEP)
+    # The shoulder joint is not at the armpit's cross-section but inside the shoulder, about one
+    # upper-arm radius further in (the humeral head sits medial to the axillary fold).
+    radius = float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]]))
+    points = np.vstack([points[0] - radius * out_dir, points])
+    return Chain(points=points, slices=slices, stop_reason=outward.stop_reason), entry
+
+
+def _advancing(chain: Chain, start, direction) -> Chain:
+    """``chain`` up to where it stops advancing along ``direction`` from ``start``: where a point
+    falls back more than a step behind the farthest so far (the march has turned round)."""
+    if len(chain.points) == 0:
+        return chain
+    progress = (chain.points - np.asarray(start)) @ direction
+    back = np.flatnonzero(progress < np.maximum.accumulate(progress) - STEP)
+    if len(back) == 0:
+        return chain
+    k = int(back[0])
+    return Chain(points=chain.points[:k], slices=chain.slices[:k], stop_reason=chain.stop_reason + "; turned back")
+
+
+# The hand starts where the slice perimeter grows by this factor over _HAND_RISE_SPAN of the chain.
+_HAND_RISE = 1.15
+_HAND_RISE_SPAN = 0.08
+# The wrist is looked for over this part of the shoulder-to-fingertip chain: stylised hands run
+# from 20 % (mittens) to 45 % of it, a human's 33 % (Drillis & Contini).
+_WRIST_WINDOW = (0.5, 0.92)
+
+def _wrist_from_slices(arm: Chain) -> float | None:
+    """Arc length of the wrist: the narrow point where the slices start to widen into the hand.
+
+    The proportions of the hand differ too much between characters (mittens, claws, a human
+    hand) for one ratio; the slices show where it begins.  None where they show no widening.
+    """
+    arc = arm.arc_length()
+    length = arc[-1]
+    if len(arm.slices) < 6 or length <= 0:
+        return None
+    bary = np.array([sl.barycenter for sl in arm.slices])
+    at = arc[np.argmin(np.linalg.norm(arm.points[None] - bary[:, None], axis=2), axis=1)] / length
+    perimeter = np.array([np.linalg.norm(np.roll(sl.polygon, -1, axis=0) - sl.polygon, axis=1).sum() for sl in arm.slices])
+    # A 3-slice median: one slice grazing a cuff or a finger gap is not the hand.
+    padded = np.concatenate([perimeter[:1], perimeter, perimeter[-1:]])
+    smooth = np.median(np.stack([padded[:-2], padded[1:-1], padded[2:]]), axis=0)
+    ahead = np.searchsorted(at, at + _HAND_RISE_SPAN)
+    valid = (ahead < len(at)) & (at >= _WRIST_WINDOW[0]) & (at <= _WRIST_WINDOW[1])
+    if not valid.any():
+        return None
+    rise = np.where(valid, smooth[np.minimum(ahead, len(at) - 1)] / np.maximum(smooth, 1e-12), 0.0)
+    k = int(np.argmax(rise))
+    if rise[k] < _HAND_RISE:
+        return None
+    return float(at[k] * length)
+
+def arm_region(sil, bmap, side):
+    """The arm's own part of the silhouette: inside the outline loop from the armpit round the hand
+    and back over the shoulder to the armpit's side (closed by the straight line to the armpit).
+    Where a cut seam parts an arm lying against the torso, the straight line armpit -> hand tip
+    may run over the torso beside the arm; the arm's entry must be taken inside the arm."""
+    path = bmap.side_path[side]
+    i = int(np.argmin(np.linalg.norm(path - bmap.armpit[side], axis=1)))
+    rest = path[i:]
+    back = np.flatnonzero((SIGN[side] * (rest[:, 0] - path[i, 0]) <= 0) & (rest[:, 1] > path[i, 1]))
+    loop = rest[: back[0] + 1] if len(back) else rest
+    rr, cc = polygon((loop[:, 1] - sil.y0) / sil.spacing, (loop[:, 0] - sil.x0) / sil.spacing, sil.shape)
+    region = np.zeros(sil.shape, bool)
+    region[rr, cc] = True
+    return region & sil.mask
+
+
+def _across_center(sil, point, along, region=None):
+    """Middle of the cross-section through ``point`` perpendicular to ``along`` (2D) of the
+    silhouette, or of ``region`` where the cross-section meets it."""
+    along = np.asarray(along, float) / np.linalg.norm(along)
+    normal = np.array([-along[1], along[0]])
+    t = np.arange(-0.3, 0.3, 0.5 * sil.spacing)
+    samples = point + t[:, None] * normal
+    r = np.clip(sil.row(samples[:, 1]), 0, sil.shape[0] - 1)
+    c = np.clip(sil.col(samples[:, 0]), 0, sil.shape[1] - 1)
+    inside = (sil.mask if region is None or not region[r, c].any() else region)[r, c]
+    if not inside.any():
+        return np.asarray(point, float)
+    # The run of filled samples nearest to the point itself.
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(int), [0]])))
+    runs = edges.reshape(-1, 2)
+    a, b = nearest_run(runs, len(t) // 2)
+    return point + 0.5 * (t[a] + t[b - 1]) * normal
