@@ -94,3 +94,19 @@ def test_skin_only_weights_beat_blender_bone_heat(shared_assets):
     row = W.evaluate(common.find_asset(shared_assets, "KayKit_Rogue"), "heat-rigger", skin_only=True)
     assert row["status"] == "ok", row.get("error")
     assert row["coarse"] > 0.833 and row["unweighted"] == 0
+
+
+def test_skin_only_refuses_to_overwrite_a_layer_the_input_uses(example_usda, example_joints, tmp_path):
+    """--skin-only writes OUT through the same input guards as a full rig: OUT may not be a layer
+    IN is composed of (it would change IN)."""
+    import hashlib
+
+    base = write_stage_with_skeleton(example_usda, json.loads(example_joints.read_text()), tmp_path / "base.usda")
+    top = Usd.Stage.CreateNew(str(tmp_path / "top.usda"))
+    top.GetRootLayer().subLayerPaths.append("./base.usda")
+    top.GetRootLayer().Save()
+    before = hashlib.sha256(open(base, "rb").read()).hexdigest()
+    proc = run_cli(tmp_path / "top.usda", base, "--skin-only", "--flatten")
+    assert proc.returncode == 2, proc.stderr
+    assert "depends on" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert hashlib.sha256(open(base, "rb").read()).hexdigest() == before

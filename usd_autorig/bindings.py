@@ -13,7 +13,7 @@ from pxr import Sdf, Tf, Usd, UsdSkel
 
 from .authoring import author_metadata, bind_mesh
 from .errors import InputError, RigFailure, UsageError
-from .outfile import check_output_path, export, first_line, same_file
+from .outfile import check_input_layer, check_output_path, export, first_line
 from .read import CharacterMesh
 from .skelroot import choose_skel_root, make_real, type_skel_root, working_stage, world_snapshot
 from .validation import REST_POSE_TOLERANCE, character_height, rest_pose_check
@@ -28,11 +28,7 @@ def write_bindings(stage: Usd.Stage, input_path: str, output_path: str, characte
     out = check_output_path(input_path, output_path, flatten)
     time = character.time if time is None else time
     tc = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
-    in_layer = stage.GetRootLayer()
-    if not same_file(in_layer.realPath or in_layer.identifier, input_path):
-        raise RigFailure(f"{output_path}: the stage given is not opened on {input_path}")
-    if in_layer.dirty:
-        raise RigFailure(f"{input_path}: the input layer has unsaved edits in memory; OUT would not match IN")
+    in_layer = check_input_layer(stage, input_path, output_path, out)
     joints = UsdSkel.Skeleton(stage.GetPrimAtPath(skel_path)).GetJointsAttr().Get() or []
     indices = np.asarray(weights.indices, dtype=np.int32)
     values = np.asarray(weights.weights, dtype=np.float32)

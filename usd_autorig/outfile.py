@@ -46,6 +46,19 @@ def check_output_path(input_path: str, output_path: str, flatten: bool) -> str:
     return out
 
 
+def check_input_layer(stage, input_path: str, output_path: str, out: str):
+    """The stage's root layer, checked to be IN as it is on disk, and OUT none of the layers it
+    depends on (writing it would change IN)."""
+    in_layer = stage.GetRootLayer()
+    if not same_file(in_layer.realPath or in_layer.identifier, input_path):
+        raise RigFailure(f"{output_path}: the stage given is not opened on {input_path}")
+    if in_layer.dirty:
+        raise RigFailure(f"{input_path}: the input layer has unsaved edits in memory; OUT would not match IN")
+    if any(same_file(layer.realPath, out) for layer in stage.GetUsedLayers() if layer.realPath):
+        raise UsageError(f"{output_path}: is a layer the input depends on; writing it would change IN")
+    return in_layer
+
+
 @contextmanager
 def atomic_output(path: str):
     """Yield a hidden temp path next to ``path``; on success it replaces ``path`` atomically.

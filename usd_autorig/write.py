@@ -20,7 +20,7 @@ from . import __version__, autorigapi, naming
 from .authoring import author_metadata, author_skeleton, bind_mesh, bind_rigid_extras, check_rig_data
 from .errors import RigFailure, UsageError
 from .autorigapi import RigRecord, file_sha256
-from .outfile import EXTENSIONS, atomic_output, check_output_path, export, first_line, input_reference, same_file
+from .outfile import EXTENSIONS, atomic_output, check_input_layer, check_output_path, export, first_line, input_reference
 from .read import CharacterMesh
 from .skeleton import Skeleton
 from .skelroot import (bake_intermediates, check_placement, choose_skel_root, handle_old_rigs, make_real,
@@ -89,13 +89,7 @@ def write_rigs(
     if time is None:
         time = rigs[0][0].time
     tc = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
-    in_layer = stage.GetRootLayer()
-    if not same_file(in_layer.realPath or in_layer.identifier, input_path):
-        raise RigFailure(f"{output_path}: the stage given is not opened on {input_path}")
-    if in_layer.dirty:
-        raise RigFailure(f"{input_path}: the input layer has unsaved edits in memory; OUT would not match IN")
-    if any(same_file(layer.realPath, out) for layer in stage.GetUsedLayers() if layer.realPath):
-        raise UsageError(f"{output_path}: is a layer the input depends on; writing it would change IN")
+    in_layer = check_input_layer(stage, input_path, output_path, out)
     checked = [check_rig_data(c, s, w, output_path) for c, s, w, _ in rigs]
     input_sha256 = file_sha256(input_path)
 
