@@ -1,5 +1,5 @@
-"""The stages in order: stage -> world mesh -> frame -> silhouette -> body map -> slices and joints
--> skin weights (-> USD layer, in ``rig_file``)."""
+"""The stages in order: stage -> world mesh -> the ground it stands on set aside -> frame -> silhouette
+-> body map -> slices and joints -> skin weights (-> USD layer, in ``rig_file``)."""
 
 from __future__ import annotations
 
@@ -114,12 +114,16 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     from . import bodymap, confidence, proxy, silhouette
     from .raycast import RayScene
 
-    shaping = character.faces[character.shaping_faces]
     up = frame.parse_axis(options.up, "up")
     fwd = frame.parse_axis(options.forward, "forward")
     if up is None and character.up_axis.upper() not in ("Y", "Z"):
         raise InputError(f"{where}: the stage's upAxis is {character.up_axis!r}, and USD allows only Y or Z: "
                          "pass --up to say which way is up")
+    up_vector = frame.AXES[character.up_axis.upper()] if up is None else up
+    from . import ground
+
+    character, ground_points, standing_on = ground.without_ground(character, up_vector)
+    shaping = character.faces[character.shaping_faces]
     mpu = character.meters_per_unit
     if not (np.isfinite(mpu) and mpu > 0):
         raise InputError(f"{where}: the stage's metersPerUnit is {mpu:g}, not a positive number of metres")
@@ -150,7 +154,7 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     with clock("ray scene"):
         scene = RayScene(work_local, work.faces)
     if given is not None:
-        return _skin_given(character, fr, local, scene, given, options, clock)
+        return _skin_given(character, fr, local, scene, given, options, clock, ground_points)
     with clock("silhouette and body map"):
         sil = silhouette.frontal_silhouette(scene, lo, hi)
     attempt: dict = {}  # the reading being tried, for the debug images
@@ -193,6 +197,9 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
                                          scene=scene, shaping=character.shaping_faces,
                                          max_influences=options.max_influences,
                                          clustered=proxy.Reduced(work_local, work.faces, work.vertex_map) if whole else None)
+    if skin is not None and ground_points is not None:
+        skin = ground.follow_root(skin, ground_points)
+    warnings = ((standing_on,) if standing_on else ()) + tuple(sure.warnings)
     diagnostics = {
         "frame": fr.describe(),
         "height": fr.height,
@@ -203,10 +210,10 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
         "readings tried": tried,
         "checks": [c.describe() for c in verdict],
         "confidence": "weakest joint {} {:.2f}, median {:.2f}".format(*sure.weakest(), float(np.median(sure.values))),
-        "warnings": list(sure.warnings),
+        "warnings": list(warnings),
     }
     return Rig(character=character, frame=fr, skeleton=skel, weights=skin, diagnostics=diagnostics,
-               confidence=sure.values, checks=verdict, warnings=sure.warnings, timings=clock.seconds)
+               confidence=sure.values, checks=verdict, warnings=warnings, timings=clock.seconds)
 
 
 # Readings of the body map tried at most before the character is refused (each costs a skeleton).
@@ -261,7 +268,7 @@ def _first_passing_reading(scene, sil, where, clock, attempt, orientation):
     raise first_error or RigFailure(f"{where}: the body map offered no reading (internal error)")
 
 
-def _skin_given(character, fr, local, scene, given, options: RigOptions, clock) -> Rig:
+def _skin_given(character, fr, local, scene, given, options: RigOptions, clock, ground_points=None) -> Rig:
     """--skin-only: weights for the Skeleton on the stage (given.GivenSkeleton), kept as it is."""
     from . import proxy
 
@@ -272,6 +279,11 @@ def _skin_given(character, fr, local, scene, given, options: RigOptions, clock) 
             skin = proxy.compute_weights(local, character.faces, fr.to_local(skel.positions), skel.parents,
                                          skel.names, scene=scene, shaping=character.shaping_faces,
                                          max_influences=options.max_influences, bones="rigger")
+        if ground_points is not None:
+            from . import ground
+
+            root = int(np.flatnonzero(np.asarray(skel.parents) < 0)[0])
+            skin = ground.follow_root(skin, ground_points, root=root)
     return Rig(character=character, frame=fr, skeleton=skel, weights=skin,
                diagnostics={"frame": fr.describe(), "height": fr.height, "skeleton": given.path},
                timings=clock.seconds)
