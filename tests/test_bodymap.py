@@ -75,6 +75,7 @@ def test_clear_arms_are_found_on_the_outline_and_the_silhouette_is_not_cut():
     bmap = bodymap.body_map(sil)
     assert np.array_equal(sil.mask, before)
     assert bmap.notes == ()
+    assert bmap.freed == frozenset()  # the joints put the shoulder a radius in from a fold
     for side, sign in (("left", 1), ("right", -1)):
         assert bmap.armpit[side][1] == pytest.approx(0.50, abs=0.02)
         assert sign * bmap.hand[side][0] == pytest.approx(0.50, abs=0.02)
@@ -85,6 +86,7 @@ def test_an_arm_against_the_body_is_cut_free_along_its_depth_seam():
     sil = figure(0.12)
     bmap = bodymap.body_map(sil)
     assert len(bmap.notes) == 2
+    assert bmap.freed == {"left", "right"}  # the armpits are the tops of the contacts
     for side, sign in (("left", 1), ("right", -1)):
         armpit, hand = bmap.armpit[side], bmap.hand[side]
         # The armpit is the top of the contact, not the notch under the hand at the torso's bottom.
@@ -136,6 +138,7 @@ def test_an_arm_whose_contact_a_belt_hides_is_cut_free_behind_the_belt():
     sil = arms_to_the_floor(belt_z=0.16)
     bmap = bodymap.body_map(sil)
     assert len(bmap.notes) == 2
+    assert bmap.freed == {"left", "right"}  # the armpits are the tops of the contacts
     for side, sign in (("left", 1), ("right", -1)):
         assert bmap.armpit[side][1] == pytest.approx(0.43, abs=0.02)
         assert sign * bmap.armpit[side][0] == pytest.approx(0.16, abs=0.02)

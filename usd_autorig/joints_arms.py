@@ -63,9 +63,15 @@ def _arm_chain(scene, sil, bmap, side):
     points = _extend(points, anchor, out_dir, at_start=True, min_gap=2 * STEP)
     points = _extend(points, tip3, out_dir, at_start=False, min_gap=2 * STEP)
     # The shoulder joint is not at the armpit's cross-section but inside the shoulder, about one
-    # upper-arm radius further in (the humeral head sits medial to the axillary fold).
-    radius = float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]]))
-    points = np.vstack([points[0] - radius * out_dir, points])
+    # upper-arm radius further in (the humeral head sits medial to the axillary fold).  Where the
+    # arm lies against the body and a seam cut it free, the seam's top is no fold under the arm but
+    # where the contact ends, and lowered, the contact climbs the arm's inner side up to the joint:
+    # there the joint is the top's own cross-section.  Measured on the shared set's lowered copies
+    # whose arms were cut free (36 arms at 45, 70 and 80 degrees): the upper-arm joint 6.4 % of
+    # height from the artist's with the radius, 5.4 % without, 6.1 % a radius the other way.
+    if side not in bmap.freed:
+        radius = float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]]))
+        points = np.vstack([points[0] - radius * out_dir, points])
     return Chain(points=points, slices=slices, stop_reason=outward.stop_reason), entry
 
 

@@ -42,6 +42,9 @@ class BodyMap:
     arch: np.ndarray  # (k, 2) the crotch arch
     side_path: dict  # side -> (k, 2) foot -> hand tip
     notes: tuple[str, ...] = field(default=())
+    # The sides whose arm lies against the body and was cut free along a depth seam: its armpit is
+    # the top of the contact, not a fold under an arm clear of the body.
+    freed: frozenset = field(default=frozenset())
 
 
 def body_map(sil: Silhouette, where: str = "", choice: dict | None = None) -> BodyMap:
@@ -61,7 +64,7 @@ def body_map(sil: Silhouette, where: str = "", choice: dict | None = None) -> Bo
     walk = _walk(sil, choice.get("crotch", 0))
     crotch_y = walk.path[walk.i_crotch][1]
     evidence = depth_seams(sil)
-    arms, notes = {}, []
+    arms, notes, freed = {}, [], set()
     for side in SIDES:
         wanted = choice.get(side, 0)
         for k, (arm, cut_walk, mask, note) in enumerate(_side_arms(sil, walk, evidence, side, crotch_y)):
@@ -70,6 +73,7 @@ def body_map(sil: Silhouette, where: str = "", choice: dict | None = None) -> Bo
                 if mask is not None:
                     sil.mask[...] = mask
                     walk = cut_walk
+                    freed.add(side)
                 if note:
                     notes.append(note)
                 break
@@ -90,6 +94,7 @@ def body_map(sil: Silhouette, where: str = "", choice: dict | None = None) -> Bo
         arch=path[walk.i_foot["right"] : walk.i_foot["left"] + 1],
         side_path=walk.side_path,
         notes=tuple(notes),
+        freed=frozenset(freed),
     )
 
 
