@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import facing
+from . import facing, symmetry
 from .errors import InputError, UsageError
 
 AXES = {
@@ -122,8 +122,9 @@ def detect_frame(
         flat = np.stack([(horizontal - center) @ e1, (horizontal - center) @ e2], axis=1)
         cov = np.cov(flat.T, aweights=areas)
         evals, evecs = np.linalg.eigh(cov)
-        side = evecs[:, 1]  # largest spread: the left-right axis
-        side_world = side[0] * e1 + side[1] * e2
+        side = evecs[:, 1]  # largest spread: the left-right axis, where it is clearly the largest
+        ratio = float(evals[1] / max(evals[0], 1e-12))
+        side_world, _ = symmetry.left_right_axis(centroids, areas, up_vec, e1, e2, side[0] * e1 + side[1] * e2, ratio)
         fwd = np.cross(side_world, up_vec)
         fwd /= np.linalg.norm(fwd)
         fwd, source = _facing(vertices, faces, samples, centroids, areas, heights, low, height, fwd, up_vec,
