@@ -18,7 +18,7 @@ MODELS = {
     "Khronos_Suzanne": "no gap between the legs",  # a head only
     "Three_Flower": "its skeleton fails the check",  # a stem and two leaves read as limbs
     "Three_LeePerrySmith": "no gap between the legs",  # a head scan
-    "Three_Nefertiti": "does not come down to two feet",  # a bust
+    "Three_Nefertiti": "no gap between the legs",  # a bust, seen from the front (its mirror plane)
 }
 
 
