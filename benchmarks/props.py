@@ -1,5 +1,6 @@
 """The shared characters with the things they could come with: a base, a shadow disc, a backpack, a
-tail, a shield and a sword in the hands, a hat brim, a halo.  Issue 9's promise, probed: each copy
+tail, a shield and a sword in the hands, a staff standing on the floor in the right hand, a hat
+brim, a halo.  Issue 9's promise, probed: each copy
 is rigged within 10 % of height of the artist's joints, or refused with a clear line; never a wrong
 rig with exit 0.
 
@@ -66,6 +67,7 @@ PROPS = {
     "shield": (("l_elbow", "l_wrist"), lambda v, j: [
         _box((0.24, 0.28, 0.03), tuple(0.5 * (j["l_elbow"] + j["l_wrist"]) + np.array([0.0, 0.0, 0.07])))]),
     "sword": (("r_wrist",), lambda v, j: [_box((0.025, 0.025, 0.5), tuple(j["r_wrist"] + np.array([0.0, 0.0, 0.25])))]),
+    "staff": (("r_wrist",), lambda v, j: [_box((0.025, 1.05, 0.025), (j["r_wrist"][0], 0.525, j["r_wrist"][2]))]),
     "brim": (("head",), lambda v, j: [_disc(0.3, 0.015, (j["head"][0], j["head"][1] + 0.06, j["head"][2]))]),
     "halo": (("head",), lambda v, j: [_disc(0.12, 0.01, (j["head"][0], 1.04, j["head"][2]))]),
 }
