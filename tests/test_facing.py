@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from usd_autorig import frame
+from usd_autorig import facing, frame
 from usd_autorig.read import open_stage, read_character
 
 UP = {"Y": np.array([0.0, 1.0, 0.0]), "Z": np.array([0.0, 0.0, 1.0])}
@@ -41,3 +41,24 @@ def test_the_source_reports_agreement_between_cues(shared_assets):
     fr = frame.detect_frame(mesh.vertices, mesh.faces[mesh.shaping_faces], mesh.up_axis)
     assert fr.forward_source.startswith("detected from the feet")
     assert "face parts agree" in fr.forward_source and "throat agrees" in fr.forward_source
+
+
+@pytest.mark.parametrize("source, said", [
+    ("given", None),
+    ("detected from the feet (-8.1% of height); face parts agree; throat agrees", None),
+    ("detected from the face parts (-5.9% of height); throat agrees; feet inconclusive", None),
+    ("detected from the feet (-8.2% of height); face parts agree; throat disagrees", "cues disagree"),
+    ("detected from the throat (-4.5% of height); feet, face parts inconclusive", "throat alone"),
+    ("file convention (feet, face parts and throat inconclusive)", "not seen on the body"),
+    ("feet (weak evidence)", "not seen on the body"),
+])
+def test_a_facing_not_sure_is_said(source, said):
+    line = facing.doubt(source)
+    assert (line is None) if said is None else (said in line and ("--forward" in line or "disagree" in line))
+
+
+def test_a_character_faced_by_its_throat_alone_is_flagged(shared_assets):
+    from usd_autorig.pipeline import RigOptions, rig
+
+    r = rig(open_stage(str(shared_assets / "Quaternius_Alien.usda")), RigOptions(weights=False))
+    assert any("throat alone" in w for w in r.warnings), r.warnings

@@ -179,3 +179,21 @@ def throat(vertices, faces, low, height, fwd, up, samples=None) -> float:
     front_dip = min(np.nanmax(front[above]), np.nanmax(front[chest_rows])) - front[neck]
     back_dip = min(np.nanmax(-back[above]), np.nanmax(-back[chest_rows])) + back[neck]
     return float(front_dip - back_dip)
+
+
+def doubt(source: str) -> str | None:
+    """What a supervisor should check about the facing ``frame.Frame.forward_source`` describes, or
+    None where it is sure: decided by the feet or the face's parts with no cue against them.
+
+    The throat alone decides only where the feet and the face say nothing, and a pack, hair or a
+    hood on the back can move its profile; the file's convention is no evidence at all.
+    """
+    if source == "given":
+        return None
+    if source.startswith("file convention") or source.startswith("feet (weak"):
+        return f"facing not seen on the body ({source}): check it, or pass --forward"
+    if source.startswith("detected from the throat"):
+        return "facing read from the throat alone (the feet and the face say nothing): check it, or pass --forward"
+    if "disagree" in source:
+        return f"facing cues disagree ({source})"
+    return None

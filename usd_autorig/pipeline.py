@@ -199,7 +199,10 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
                                          clustered=proxy.Reduced(work_local, work.faces, work.vertex_map) if whole else None)
     if skin is not None and ground_points is not None:
         skin = ground.follow_root(skin, ground_points)
-    warnings = ((standing_on,) if standing_on else ()) + tuple(sure.warnings)
+    from . import facing
+
+    doubt = facing.doubt(fr.forward_source)
+    warnings = tuple(w for w in (standing_on, doubt) if w) + tuple(sure.warnings)
     diagnostics = {
         "frame": fr.describe(),
         "height": fr.height,
