@@ -38,56 +38,88 @@ _BODY_SHARE = 0.6
 
 
 def ground_plate(vertices: np.ndarray, faces: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """The faces (bool per face) of a ground the character stands on, all False where there is none."""
+    """The faces (bool per face) of a ground the character stands on, all False where there is none.
+
+    Only the bottom band a ground can lie in is searched for connected parts (a scan's millions of
+    faces are not all welded and labelled): a part there that shares no point with a face above
+    the band is whole.
+    """
     none = np.zeros(len(faces), dtype=bool)
     if len(faces) < 4:
         return none
     up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
     heights = vertices @ up
-    used = np.unique(faces)
+    used = np.zeros(len(vertices), dtype=bool)
+    used[faces.ravel()] = True
     low, high = float(heights[used].min()), float(heights[used].max())
     height = high - low
     if not np.isfinite(height) or height <= 0:
         return none
-    part = _parts(vertices, faces, low, height)
-    corner_h = heights[faces]
+    top_of_band = low + (PLATE_THICKNESS + _AT_BOTTOM) * height
+    in_band = heights <= top_of_band
+    corners_in = in_band[faces]
+    touching = np.flatnonzero(corners_in.any(axis=1))  # the faces with a corner in the band: few
+    whole = corners_in[touching].all(axis=1)
+    band_faces = touching[whole]
+    if len(band_faces) == 0:
+        return none
+    near = np.flatnonzero(used & in_band)
+    weld = np.full(len(vertices), -1, dtype=np.int64)
+    weld[near] = welding.weld_rounded((vertices[near] - low) / height, 5)
+    # A part sharing a point (by index or at the same place) with a face that leaves the band goes
+    # on up: it is no whole part of the band.
+    climbs = np.zeros(int(weld.max()) + 1, dtype=bool)
+    leaving = faces[touching[~whole]].ravel()
+    climbs[weld[leaving[in_band[leaving]]]] = True
+    part = _parts(weld[faces[band_faces]], int(weld.max()) + 1)
+    open_part = np.zeros(int(part.max()) + 1, dtype=bool)
+    np.logical_or.at(open_part, part, climbs[weld[faces[band_faces]]].any(axis=1))
+    corner_h = heights[faces[band_faces]]
+    # Whole parts reaching the bottom and thin enough: one or two, not one per face.
     order = np.argsort(part, kind="stable")
     starts = np.flatnonzero(np.r_[True, np.diff(part[order]) != 0])
     ids = part[order][starts]
     part_low = np.minimum.reduceat(corner_h.min(axis=1)[order], starts)
     part_high = np.maximum.reduceat(corner_h.max(axis=1)[order], starts)
-    candidates = ids[(part_low <= low + _AT_BOTTOM * height) & (part_high - part_low <= PLATE_THICKNESS * height)]
+    thin = (part_low <= low + _AT_BOTTOM * height) & (part_high - part_low <= PLATE_THICKNESS * height)
+    candidates = ids[thin & ~open_part[ids]]
     if len(candidates) == 0:
         return none
-    e1, e2 = _plane_basis(up)
-    plane = np.stack([vertices @ e1, vertices @ e2], axis=1)
-    normals = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
-    areas = np.linalg.norm(normals, axis=1)
-    upward = np.abs(normals @ up)
-    for plate_id in candidates:  # one or two thin parts at the bottom, not one per face
-        plate = part == plate_id
-        rest = ~plate
-        if not rest.any() or areas[plate].sum() <= 0:
-            continue
-        rest_v = np.unique(faces[rest])
-        rest_low, rest_high = float(heights[rest_v].min()), float(heights[rest_v].max())
-        if rest_high - rest_low < _BODY_SHARE * height:
-            continue
-        if upward[plate].sum() < _FLAT_SHARE * areas[plate].sum():
-            continue
-        plate_v = np.unique(faces[plate])
-        plate_top = float(heights[plate_v].max())
-        # The feet stand on it: the body's bottom in its upper half, or above it by a hair.
-        sunk = plate_top - 0.5 * (plate_top - float(heights[plate_v].min())) - _AT_BOTTOM * height
-        if not sunk <= rest_low <= plate_top + _GAP * height:
-            continue
-        feet = rest_v[heights[rest_v] <= rest_low + _FEET_BAND * height]
-        margin = _REACH_PAST_FEET * height
-        lo_feet, hi_feet = plane[feet].min(axis=0), plane[feet].max(axis=0)
-        lo_plate, hi_plate = plane[plate_v].min(axis=0), plane[plate_v].max(axis=0)
-        if (lo_plate <= lo_feet - margin).all() and (hi_plate >= hi_feet + margin).all():
+    for plate_id in candidates:
+        plate = np.zeros(len(faces), dtype=bool)
+        plate[band_faces[part == plate_id]] = True
+        if _is_ground(vertices, faces, heights, used, plate, low, height, up):
             return plate
     return none
+
+
+def _is_ground(vertices, faces, heights, used, plate, low, height, up) -> bool:
+    plate_v = np.zeros(len(vertices), dtype=bool)
+    plate_v[faces[plate].ravel()] = True
+    plate_low, plate_top = float(heights[plate_v].min()), float(heights[plate_v].max())
+    if plate_low > low + _AT_BOTTOM * height or plate_top - plate_low > PLATE_THICKNESS * height:
+        return False
+    rest_v = used & ~plate_v
+    if not rest_v.any():
+        return False
+    rest_low, rest_high = float(heights[rest_v].min()), float(heights[rest_v].max())
+    if rest_high - rest_low < _BODY_SHARE * height:
+        return False
+    tri = vertices[faces[plate]]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    areas = np.linalg.norm(normals, axis=1)
+    if areas.sum() <= 0 or np.abs(normals @ up).sum() < _FLAT_SHARE * areas.sum():
+        return False
+    # The feet stand on it: the body's bottom in its upper half, or above it by a hair.
+    sunk = plate_top - 0.5 * (plate_top - plate_low) - _AT_BOTTOM * height
+    if not sunk <= rest_low <= plate_top + _GAP * height:
+        return False
+    feet = rest_v & (heights <= rest_low + _FEET_BAND * height)
+    margin = _REACH_PAST_FEET * height
+    basis = np.stack(_plane_basis(up), axis=1)
+    lo_feet, hi_feet = (vertices[feet] @ basis).min(axis=0), (vertices[feet] @ basis).max(axis=0)
+    lo_plate, hi_plate = (vertices[plate_v] @ basis).min(axis=0), (vertices[plate_v] @ basis).max(axis=0)
+    return bool((lo_plate <= lo_feet - margin).all() and (hi_plate >= hi_feet + margin).all())
 
 
 def without_ground(character, up: np.ndarray):
@@ -120,16 +152,12 @@ def follow_root(skin, points: np.ndarray, root: int = 0):
     return dataclasses.replace(skin, indices=indices, weights=weights)
 
 
-def _parts(vertices, faces, low, height) -> np.ndarray:
-    """The connected surface each face belongs to, coincident points welded (flat-shaded meshes
-    split every corner)."""
-    weld = welding.weld_rounded((vertices - low) / height, 5)
-    f = weld[faces]
-    n = int(weld.max()) + 1
-    rows = np.repeat(f[:, 0], 2)
-    graph = coo_matrix((np.ones(len(rows)), (rows, f[:, 1:].ravel())), shape=(n, n))
+def _parts(faces: np.ndarray, n: int) -> np.ndarray:
+    """The connected surface each face belongs to (``faces`` index welded points, below ``n``)."""
+    rows = np.repeat(faces[:, 0], 2)
+    graph = coo_matrix((np.ones(len(rows)), (rows, faces[:, 1:].ravel())), shape=(n, n))
     _, label = connected_components(graph, directed=False)
-    return label[f[:, 0]]
+    return label[faces[:, 0]]
 
 
 def _plane_basis(normal):
