@@ -148,6 +148,8 @@ def summarise(rows: list[dict], skipped: list[str]) -> dict:
         "coarse_min_name": min(ok, key=lambda r: r["coarse"])["name"] if ok else None,
         "deform_mean": mean("deform_mean"), "deform_p95": mean("deform_p95"),
         "seam_gap_max": extreme("seam_gap", np.max), "artist_seam_gap_max": extreme("artist_seam_gap", np.max),
+        "kept_seam_gap_max": extreme("kept_seam_gap", np.max),
+        "kept_seam_gap_max_name": max(ok, key=lambda r: r["kept_seam_gap"])["name"] if ok else None,
         "unweighted": int(sum(r["unweighted"] for r in ok)),
         "overlap": mean("overlap"), "gross": mean("gross"), "time_s": mean("time_s"),
     }
@@ -157,6 +159,7 @@ def summarise(rows: list[dict], skipped: list[str]) -> dict:
         "deformation mean <= 0.45 %": bool(ok) and out["deform_mean"] <= ACCEPT_DEFORM_MEAN,
         "deformation p95 <= 2.5 %": bool(ok) and out["deform_p95"] <= ACCEPT_DEFORM_P95,
         "seam gap <= 0.5 % everywhere": bool(ok) and out["seam_gap_max"] <= ACCEPT_SEAM_GAP,
+        "kept seam gap <= 0.5 % everywhere": bool(ok) and out["kept_seam_gap_max"] <= ACCEPT_SEAM_GAP,
         "every vertex weighted": bool(ok) and out["unweighted"] == 0,
         "no character failed": out["failed"] == 0,
     }
@@ -168,7 +171,7 @@ def print_table(rows: list[dict], summary: dict, title: str = "", out=None) -> N
     fmt = common.fmt
     w = max([len("character")] + [len(r["name"]) for r in rows])
     head = (f"{'character':<{w}} {'pose':>4} {'verts':>6} {'coarse %':>8} {'deform %':>8} {'p95 %':>6} "
-            f"{'seam %':>6} {'artist seam %':>13} {'unwtd':>5} {'overlap':>7} {'time s':>6}")
+            f"{'seam %':>6} {'artist seam %':>13} {'kept seam %':>11} {'unwtd':>5} {'overlap':>7} {'time s':>6}")
     print(f"skin weights vs the artist's{': ' + title if title else ''}", file=out)
     print(head, file=out)
     print("-" * len(head), file=out)
@@ -178,7 +181,7 @@ def print_table(rows: list[dict], summary: dict, title: str = "", out=None) -> N
             print(lead + f"{r['status'].upper()}: {r['error']}", file=out)
             continue
         print(f"{lead}{r['scored_vertices']:>6} {fmt(r['coarse'] * 100):>8} {fmt(r['deform_mean'], '.3f'):>8} "
-              f"{fmt(r['deform_p95'], '.2f'):>6} {fmt(r['seam_gap'], '.2f'):>6} {fmt(r['artist_seam_gap'], '.2f'):>13} "
+              f"{fmt(r['deform_p95'], '.2f'):>6} {fmt(r['seam_gap'], '.2f'):>6} {fmt(r['artist_seam_gap'], '.2f'):>13} {fmt(r['kept_seam_gap'], '.2f'):>11} "
               f"{r['unweighted']:>5} {fmt(r['overlap'], '.3f'):>7} {fmt(r['time_s'], '.2f'):>6}"
               + (f"  (skipped poses: {', '.join(r['poses_skipped'])})" if r["poses_skipped"] else ""), file=out)
     s = summary
@@ -186,7 +189,8 @@ def print_table(rows: list[dict], summary: dict, title: str = "", out=None) -> N
     if s["scored"]:
         print(f"{s['scored']} characters: coarse mean {fmt(s['coarse'] * 100)} %, min {fmt(s['coarse_min'] * 100)} % "
               f"({s['coarse_min_name']}); deformation mean {fmt(s['deform_mean'], '.3f')} %, p95 {fmt(s['deform_p95'], '.2f')} %; "
-              f"seam gap max {fmt(s['seam_gap_max'], '.2f')} % (artist's {fmt(s['artist_seam_gap_max'], '.2f')} %); "
+              f"seam gap max {fmt(s['seam_gap_max'], '.2f')} % (artist's {fmt(s['artist_seam_gap_max'], '.2f')} %), "
+              f"kept seams {fmt(s['kept_seam_gap_max'], '.2f')} % ({s['kept_seam_gap_max_name']}); "
               f"unweighted {s['unweighted']}; overlap {fmt(s['overlap'], '.3f')}; weights {fmt(s['time_s'], '.2f')} s mean", file=out)
     print("acceptance: " + "; ".join(f"{k} {'PASS' if v else 'FAIL'}" for k, v in s["accepted"].items()), file=out)
     if s["skipped_no_weights"]:

@@ -12,6 +12,17 @@ characters the project has not seen, so nothing here looks at which character it
   distance between the two results in % of height (mean and 95th percentile over poses and vertices).
 - **Seam gap**: in those poses, the largest distance that opens between points of two shells
   (connected surfaces) that touched at rest (within :data:`TOUCH` of height), % of height.
+- **Kept seam gap**: the same over the touching points the pose should keep together: those whose
+  two sides the artist's own rig moves together in that pose (opens by at most :data:`SEAM_KEPT`
+  of height).  The literal measure also counts limbs that merely touch at rest (the toes of two
+  feet side by side, an arm against a big head, a chibi's head on its torso), which any rig must
+  pull apart in a pose: the artists' own rigs open those by 7-36 % of height.  The issue's intent
+  is a separate shell on the body (a head on a neck, clothes over skin, hair) that follows the
+  surface under it.  The artist's motion decides it, per point and per pose, rather than a rule of
+  ours: the artist's coarse segment on both sides (the other candidate) would still count a hood
+  piece the artist leaves on the head while the shoulder under it turns, and would drop a sleeve's
+  cuff on a forearm whose artist weights blend forearm and hand.  The threshold is a fifth of the
+  acceptance (0.5 %), so a seam the artist already opens a little does not count as kept.
 - **Unweighted**: vertices whose weights do not sum to 1.
 """
 
@@ -61,6 +72,9 @@ del _s
 
 # Two shells touch where a point of one lies within this fraction of height of the other's surface.
 TOUCH = 0.0025
+# A touching point is a seam a pose should keep closed when the artist's own rig opens it by no more
+# than this (% of height) in that pose (see the module docstring).
+SEAM_KEPT = 0.1
 # Points this close (fraction of height) are one point (UV seams split vertices within one shell).
 WELD = 1e-6
 
@@ -241,7 +255,8 @@ def touching_pairs(vertices, faces, label, height):
 def deformation(vertices, faces, height, up, forward, ours: RigSide, o_idx, o_w, artist: RigSide, a_idx, a_w,
                 scored, touch) -> dict:
     """Deformation error (ours vs the artist's) and seam gaps (ours, and the artist's for reference)."""
-    dists, gaps, art_gaps, done, skipped = [], [0.0], [0.0], [], []
+    dists, gaps, art_gaps, kept_gaps, done, skipped = [], [0.0], [0.0], [0.0], [], []
+    kept_points = np.zeros(0, dtype=np.int64)
     tv, tf, tb, td = touch
     for label, role, degrees, kind, toward in POSES:
         axis = pose_axis(artist, role, kind, toward, up, forward)
@@ -256,15 +271,23 @@ def deformation(vertices, faces, height, up, forward, ours: RigSide, o_idx, o_w,
         dists.append(np.linalg.norm(posed["ours"] - posed["artist"], axis=1)[scored] / height * 100)
         done.append(label)
         if len(tv):
+            opened = {}
             for key, sink in (("ours", gaps), ("artist", art_gaps)):
                 p = posed[key]
                 other = np.einsum("pk,pkc->pc", tb, p[faces[tf]])
-                sink.append(float(((np.linalg.norm(p[tv] - other, axis=1) - td) / height * 100).max()))
+                opened[key] = (np.linalg.norm(p[tv] - other, axis=1) - td) / height * 100
+                sink.append(float(opened[key].max()))
+            # The seams this pose should keep closed: where the artist's rig keeps them closed.
+            kept = opened["artist"] <= SEAM_KEPT
+            if kept.any():
+                kept_gaps.append(float(opened["ours"][kept].max()))
+            kept_points = np.union1d(kept_points, np.flatnonzero(kept))
     d = np.concatenate(dists) if dists else np.zeros(0)
     nan = float("nan")
     return {"deform_mean": float(d.mean()) if len(d) else nan,
             "deform_p95": float(np.percentile(d, 95)) if len(d) else nan,
             "seam_gap": max(gaps), "artist_seam_gap": max(art_gaps), "touching_points": int(len(tv)),
+            "kept_seam_gap": max(kept_gaps), "kept_points": int(len(kept_points)),
             "poses": done, "poses_skipped": skipped}
 
 
