@@ -125,4 +125,8 @@ def test_identical_rigs_deform_alike_and_a_torn_seam_is_measured():
     torn[3:] = [0.0, 1.0]  # the second shell on the hips: the flexed hip pulls the first off it
     d = S.deformation(verts, faces, 1.0, up, fwd, rig, idx, torn, rig, idx, w, scored, touch)
     assert d["seam_gap"] > 5 and d["artist_seam_gap"] == pytest.approx(0, abs=1e-9)  # % of height
+    assert d["kept_seam_gap"] == pytest.approx(d["seam_gap"])  # the artist keeps that seam: it counts
     assert d["deform_mean"] > 1
+    # Both rigs tear it (two limbs that touch at rest): the literal gap counts it, the kept one not.
+    d = S.deformation(verts, faces, 1.0, up, fwd, rig, idx, torn, rig, idx, torn, scored, touch)
+    assert d["seam_gap"] > 5 and d["kept_seam_gap"] == pytest.approx(0, abs=1e-9)
