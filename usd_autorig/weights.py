@@ -36,7 +36,6 @@ import numpy as np
 import scipy.sparse as sp
 
 from .raycast import RayScene
-from . import weights_band
 from .weights_band import close_by_band, related_owners
 from .weights_bones import rigger_bones
 from .weights_mesh import (  # noqa: F401  (re-exported: tests and the voxel method use them here)
@@ -229,8 +228,8 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         if coupling is not None:
             close_seams(w, *coupling, fixed)
         elif band:
-            hops = weights_band.BAND_HOPS
-            close_by_band(points, tri, label, w, fixed, None if hops < 0 else related_owners(owners, parents, int(hops)))
+            close_by_band(points, tri, label, w, fixed, _body_joint(positions, owner, names),
+                          loose_shells(points, tri, label, starts, ends), related_owners(owners, parents))
 
     cols, weights = _top_influences(w, p, max_influences)
     # Padding slots (weight 0) point at joint 0 rather than at whatever joint was dropped there.
