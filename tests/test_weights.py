@@ -623,3 +623,22 @@ def test_a_rigid_piece_without_a_bone_takes_its_bone_from_the_surface_under_it()
     w[3:] = [1.0, 0.0]
     settle_rigid_followers(label, w, fixed, np.array([False, False]), parent, point, corners, bary)
     assert w[3:].tolist() == [[1.0, 0.0]] * 3  # a piece holding a bone keeps its own
+
+
+def test_a_point_between_the_legs_goes_to_the_hips(monkeypatch):
+    """A flap hanging between the thighs, about as near both: the hips' (weights_template.between_legs),
+    not torn between the two legs nor given to one of them."""
+    from usd_autorig import weights_template
+
+    parts, pos = humanoid(T_ARMS)
+    parts["flap"] = trimesh.Trimesh(*_subdivided(trimesh.creation.box(extents=(0.03, 0.1, 0.03))))
+    parts["flap"].apply_translation((0.0, 0.40, 0.0))
+    vertices, faces, slices = concatenate(parts)
+    rows = np.arange(len(vertices))[slices["flap"]]
+    scene = RayScene(vertices, faces)
+    sw = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene)
+    check_valid(sw, len(vertices))
+    assert np.all(sw.indices[rows, 0] == J["Hips"])
+    monkeypatch.setattr(weights_template, "BETWEEN_LEGS", 0.0)
+    torn = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene)
+    assert np.isin(torn.indices[rows, 0], [J["LeftUpLeg"], J["RightUpLeg"]]).mean() > 0.8  # without the rule

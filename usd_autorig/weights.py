@@ -42,7 +42,7 @@ from .weights_mesh import (  # noqa: F401  (re-exported: tests and the voxel met
     MIN_TRIANGLE_AREA, WELD_DISTANCE, _components, _non_degenerate, _outward_face_normals, _scene_normals,
     _vertex_normals, _weld)
 from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid
-from .weights_template import HANGING_SHARE, clavicle_owner, hip_owner, owner_axes, rigid_units, trunk_bones
+from .weights_template import HANGING_SHARE, between_legs, clavicle_owner, hip_owner, owner_axes, rigid_units, trunk_bones
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
 from .weights_voxel import compute_voxel_weights
 
@@ -207,6 +207,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     if hips and bones == "template":
         target = hip_owner(points, seg, target, starts, ends, owner, owners, parents, names,
                            _crotch_height(positions, owner, names, scene))
+        target = between_legs(seg, seg_dist, target, owner, owners, parents, names)
     p = sp.csr_matrix(
         (share[rows], (rows, target[shared])), shape=(len(points), len(owners))
     )  # duplicates (two bones of one owner) are summed

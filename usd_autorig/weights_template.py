@@ -103,6 +103,34 @@ BUTTOCK_SPAN = 0.2
 GROIN_FROM = -1.0
 
 
+# Between the legs: a point whose nearer thigh bone is at most this factor nearer than the other
+# thigh's lies between them (the crotch's midline, a skirt's middle): the hips', which both hang from.
+BETWEEN_LEGS = 1.25
+
+
+def between_legs(seg, seg_dist, target, owner, owners, parents, names):
+    """(n, k) owner columns (in place on ``target``): a point about as near both thigh bones (within
+    BETWEEN_LEGS) takes their parent, the hips, instead of either: no thigh paints across the
+    midline, and a skirt between the legs is not torn between them."""
+    if names is None:
+        return target
+    parents = np.asarray(parents)
+    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    col = {j: c for c, j in enumerate(owners)}
+    thigh = [j for j in range(len(leaf)) if leaf[j] in THIGHS and j in col]
+    if len(thigh) != 2 or parents[thigh[0]] != parents[thigh[1]] or parents[thigh[0]] not in col:
+        return target
+    d = []
+    for j in thigh:
+        mine = owner[seg] == j
+        d.append(np.where(mine, seg_dist, np.inf).min(axis=1))
+    near, far = np.minimum(*d), np.maximum(*d)
+    torn = np.isfinite(far) & (far <= BETWEEN_LEGS * near)
+    slots = torn[:, None] & np.isin(owner[seg], thigh)
+    target[slots] = col[parents[thigh[0]]]
+    return target
+
+
 def hip_owner(points, seg, target, starts, ends, owner, owners, parents, names, crotch=None):
     """(n, k) owner columns with the hips/thigh boundary where artists paint it (in place on ``target``,
     which clavicle_owner made): the buttock, behind the top of the thigh bone and above ``crotch``
