@@ -473,22 +473,22 @@ def test_seam_between_two_shells_stays_closed():
     assert opened > 2 * closed  # the seam the contacts close
 
 
-def test_contact_band_closes_the_seam_and_keeps_the_rest():
-    """The same head on its neck with the contact band (weights_band): the seam stays closed, and the
-    head's points away from the band keep the weights of its own solve."""
+def test_touching_seams_close_and_the_rest_keeps_its_weights():
+    """The same head on its neck with its seams closed (weights_band): the seam stays closed, and the
+    head's points away from the neck keep the weights of its own solve."""
     parts, pos = humanoid(T_ARMS)
     vertices, faces, _ = concatenate({k: parts[k] for k in ("torso", "neck", "head")})
     scene = RayScene(vertices, faces)
     nod = subtree_turn(pos, "Head", rotation_x(30))
-    banded = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, band=True)
-    loose = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, band=False)
-    check_valid(banded, len(vertices))
-    opened, closed = seam_gap(vertices, faces, loose, nod), seam_gap(vertices, faces, banded, nod)
+    closed_w = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, seams=True)
+    loose = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, seams=False)
+    check_valid(closed_w, len(vertices))
+    opened, closed = seam_gap(vertices, faces, loose, nod), seam_gap(vertices, faces, closed_w, nod)
     assert closed < 0.005 and opened > 2 * closed
     top = vertices[:, 1] > pos[J["Head"], 1] + 0.05  # the crown, far from the neck
     assert top.sum() > 20
-    np.testing.assert_allclose(banded.weights[top], loose.weights[top], atol=1e-6)
-    np.testing.assert_array_equal(banded.indices[top], loose.indices[top])
+    np.testing.assert_allclose(closed_w.weights[top], loose.weights[top], atol=1e-6)
+    np.testing.assert_array_equal(closed_w.indices[top], loose.indices[top])
 
 
 def test_rigid_prop_moves_with_its_bone():

@@ -36,7 +36,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .raycast import RayScene
-from .weights_band import close_by_band, related_owners
+from .weights_band import close_touching_seams, related_owners
 from .weights_bones import rigger_bones
 from .weights_mesh import (  # noqa: F401  (re-exported: tests and the voxel method use them here)
     MIN_TRIANGLE_AREA, WELD_DISTANCE, _components, _non_degenerate, _outward_face_normals, _scene_normals,
@@ -110,7 +110,7 @@ def bone_segments(positions, parents, names=None):
 def compute_weights(vertices, faces, positions, parents, names=None, scene: RayScene | None = None,
                     max_influences: int = 4, laplacian: str = "cotan", contacts: bool = False,
                     rigid: bool = True, clavicle: bool = True, layers: bool = True, bones: str = "template",
-                    band: bool = False, hips: bool = True) -> SkinWeights:
+                    seams: bool = False, hips: bool = True) -> SkinWeights:
     """Bone-heat skin weights (Baran & Popovic 2007) for every vertex, top ``max_influences`` joints.
 
     ``vertices`` are all bound points (N, 3) and ``faces`` (M, 3) their triangles, in the normalised
@@ -125,8 +125,9 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     a loose layer hanging from the trunk (a cape, a hood) is heated by trunk bones only.  ``contacts``: points
     of a shell lying on a larger one take its weights (off by default: benchmarks/weights.py measured
     the seam gap 37 -> 7.7 % of height but agreement 88.3 -> 86.8 %, deformation 0.555 -> 0.629 %).
-    ``band``: the contact band instead (weights_band; off by default: seam 41 -> 4.8 %, agreement
-    89.9 -> 88.6 %).  ``hips``: the buttock heats the hips (weights_template.hip_owner).
+    ``seams``: the seams between touching shells that should move together meet halfway instead
+    (weights_band; off by default: the seams the artists keep closed 21.1 -> 1.2 % of height, but
+    agreement 90.2 -> 88.9 %, deformation 0.486 -> 0.499 %).  ``hips``: the buttock heats the hips (weights_template.hip_owner).
     """
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
@@ -228,9 +229,9 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
                                _body_joint(positions, owner, names))
         if coupling is not None:
             close_seams(w, *coupling, fixed)
-        elif band:
-            close_by_band(points, tri, label, w, fixed, _body_joint(positions, owner, names),
-                          loose_shells(points, tri, label, starts, ends), related_owners(owners, parents))
+        elif seams:
+            close_touching_seams(points, tri, label, w, fixed, _body_joint(positions, owner, names),
+                                 loose_shells(points, tri, label, starts, ends), related_owners(owners, parents))
 
     cols, weights = _top_influences(w, p, max_influences)
     # Padding slots (weight 0) point at joint 0 rather than at whatever joint was dropped there.
@@ -370,9 +371,9 @@ def _variant(**fixed):
 
 # The weight methods benchmarks/weights.py --method compares (all with compute_weights' signature).
 METHODS = {
-    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False, layers=False, band=False, hips=False),  # as before issue 12
+    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False, layers=False, seams=False, hips=False),  # as before issue 12
     "heat-contacts": _variant(contacts=True),
-    "heat-band": _variant(band=True),
+    "heat-seams": _variant(seams=True),
     "heat": compute_weights,
     "robust-heat": _variant(laplacian="robust"),
     "voxel": compute_voxel_weights,

@@ -1,35 +1,30 @@
-"""Seams closed by a contact band: where a separate shell lies on another (a head on a neck, clothes
-over skin, a robot's forearm piece on its upper arm), the follower's points that touch take the
-weights of the leader's surface under them, and the change fades out smoothly into the follower's
-own solve further away.  Both sides of a seam then carry the same weights, so it stays closed in a
-pose, while the rest of each shell keeps the weights its own solve gave it (forcing the whole shell,
-as a stiff coupling in the solve does, drags a collar's weights down the jacket).
+"""Seams closed where separate shells touch: a head on a neck, clothes over skin, hair on the head,
+a robot's plates on its body.  The two surfaces share no vertex, so each got its own weights from
+its own solve, and where they differ the seam opens in a pose.  Where the two sides should move
+together, both meet halfway (weights_contact.close_seams: each touching point and the point under
+it on the other shell move to their mean, round after round), so the seam stays closed while the
+rest of each shell keeps the weights its own solve gave it (forcing the whole shell, as a stiff
+coupling in the solve does, drags a collar's weights down the jacket).
 
-Who follows whom: each shell follows the one it lies on, the tree of most contact grown from the
-body (support_tree): clothes follow the skin, a hat the head, a chibi's head the torso it sits on
-(whichever is larger), a foot its shin.  Two shells that merely touch at rest (the toes of two feet,
-an arm against a big head) are off that tree and part in a pose, as they do in the artists' rigs.
-A chain (a button on a shirt on the skin) settles in a few passes, each leader's band taken from
-the weights its own band already has.
+Which touching shells should move together: where one lies on the other, on the tree of most
+contact grown from the body (support_tree: clothes on the skin, a hat on the head, a foot on its
+shin, a chibi's head on its torso), or where the bones that dominate the two sides are one bone or
+one's ancestor within two links (related_owners: a collar piece and the arm beside it on the chest).
+Two shells that merely touch at rest (the toes of two feet, an arm against a big head, two thighs
+side by side) are neither, and part in a pose as they do in the artists' rigs.
+
+Measured (benchmarks/weights.py --method heat-seams, seams the artists' rigs keep closed, max over
+the shared characters): this 1.23 % of height; a one-sided band (the follower's points take the
+surface under them, fading out over 1 % of height) 3.44 %; that band joining every touching shell,
+the larger leading, 2.06 %; without closing seams 21.1 %.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.spatial import cKDTree
 
-from .weights_contact import TOUCH_DISTANCE, contact_pairs
-
-# The change fades to nothing this far (fraction of height) from the band along the follower.
-BAND_FADE = 0.01
-# Band points whose change is blended (Shepard's inverse-distance weighting) at a point nearby.
-BAND_NEIGHBOURS = 8
-# Passes over the contacts (a chain of shells leading one another settles in as many).
-BAND_PASSES = 3
-# A follower's face corner that a leader's point touches is in the band too, however far the corner
-# lies from the leader (a low-poly brim's big triangle resting on the head), up to this distance.
-CORNER_REACH = 0.02
+from .weights_contact import close_seams, contact_pairs
 
 
 def body_shell(points, label, root=None, tri=None):
@@ -84,81 +79,6 @@ def tree_depth(parent):
     return depth
 
 
-def band_pairs(points, tri, label, contacts, follows, lead):
-    """(point (P,), corners (P, 3), barycentric (P, 3)): every follower point of the band and the point
-    under it on the shell it follows.  ``contacts`` are contact_pairs'; ``follows`` (P,) bool: the
-    touching point's shell follows the shell under it; ``lead``: the other way round."""
-    import igl
-
-    point, corners, bary = contacts
-    if len(point) == 0:
-        return point, corners, bary
-    # The other way round: a leader's point touching a follower's face puts that face's corners in the
-    # band, each taking the leader's weights at its own closest point on the leader.
-    extra_p, extra_c, extra_b = [], [], []
-    if lead.any():
-        corner_pts = np.unique(np.c_[corners[lead].ravel(), np.repeat(label[point[lead]], 3)], axis=0)
-        corner_pts = corner_pts[~np.isin(corner_pts[:, 0], point[follows])]
-        face_shell = label[tri[:, 0]]
-        for s in np.unique(corner_pts[:, 1]):
-            q = corner_pts[corner_pts[:, 1] == s, 0]
-            fs = tri[face_shell == s]
-            d2, fi, closest = igl.point_mesh_squared_distance(points[q], points, fs)
-            near = np.asarray(d2) <= CORNER_REACH ** 2
-            if not near.any():
-                continue
-            f = fs[np.asarray(fi)[near]]
-            a, b, c = (np.ascontiguousarray(points[f[:, i]]) for i in range(3))
-            bc = np.asarray(igl.barycentric_coordinates(np.ascontiguousarray(np.asarray(closest)[near]), a, b, c))
-            bc = np.clip(np.nan_to_num(bc, nan=1.0 / 3), 0.0, 1.0)
-            extra_p.append(q[near])
-            extra_c.append(f)
-            extra_b.append(bc / np.maximum(bc.sum(axis=1, keepdims=True), 1e-12))
-    point = np.concatenate([point[follows]] + extra_p)
-    corners = np.concatenate([corners[follows]] + extra_c)
-    bary = np.concatenate([bary[follows]] + extra_b)
-    # One leader per band point: the first found (a point touching two shells keeps one).
-    point, first = np.unique(point, return_index=True)
-    return point, corners[first], bary[first]
-
-
-def apply_band(points, label, w, point, corners, bary, fade=None):
-    """Band points take their leader's weights; the change fades out over ``fade`` along each follower
-    shell (in place on ``w``, (n, owners))."""
-    if len(point) == 0:
-        return w
-    fade = BAND_FADE if fade is None else fade
-    own = w.copy()
-    # Follower shells only: a point's nearest band points must be of its own shell (the shell's label,
-    # far apart on a fourth axis, keeps shells out of each other's neighbourhoods).
-    follower = np.zeros(label.max() + 1, dtype=bool)
-    follower[label[point]] = True
-    rows = np.flatnonzero(follower[label])
-    lift = 10.0 * (1.0 + np.abs(points).max())
-    tree = cKDTree(np.c_[points[point], label[point] * lift])
-    k = min(BAND_NEIGHBOURS, len(point))
-    dist, near = tree.query(np.c_[points[rows], label[rows] * lift], k=k, distance_upper_bound=fade)
-    dist, near = dist.reshape(len(rows), k), near.reshape(len(rows), k)
-    reached = np.isfinite(dist[:, 0])
-    rows, dist, near = rows[reached], dist[reached], near[reached]
-    valid = np.isfinite(dist)
-    near = np.where(valid, near, 0)
-    exact = dist[:, 0] <= 1e-12
-    idw = np.where(valid, 1.0 / np.maximum(dist, 1e-12) ** 2, 0.0)
-    idw[exact] = 0.0
-    idw[exact, 0] = 1.0
-    idw /= idw.sum(axis=1, keepdims=True)
-    s = np.clip(dist[:, 0] / fade, 0.0, 1.0)
-    alpha = 1.0 - s * s * (3.0 - 2.0 * s)
-    for _ in range(BAND_PASSES):
-        target = np.einsum("pk,pkj->pj", bary, w[corners])
-        delta = target - own[point]
-        change = np.einsum("rk,rkj->rj", idw, delta[near]) * alpha[:, None]
-        w[rows] = np.clip(own[rows] + change, 0.0, None)
-        w[rows] /= np.maximum(w[rows].sum(axis=1, keepdims=True), 1e-300)
-    return w
-
-
 def settle_rigid_followers(label, w, fixed, loose, parent, point, corners, bary):
     """A rigid shell that holds no bone (``loose``: an ear piece on a robot's head, a hair card, a
     button) takes its one bone from the surface it lies on, not from its own solve: heated by its
@@ -189,42 +109,38 @@ def settle_rigid_followers(label, w, fixed, loose, parent, point, corners, bary)
     return changed
 
 
-def close_by_band(points, tri, label, w, fixed, root=None, loose=None, related=None):
-    """The contact band over a solved shell set (in place on ``w``); returns the band's point count.
+def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, related=None):
+    """Close the seams between touching shells that should move together (module docstring), in place
+    on the solved weights ``w`` (points, owners); returns the contact count joined.
 
-    Two touching shells are joined where one lies on the other (support_tree, rooted at the body's
-    shell, the one nearest ``root``) or where the bones dominating their two sides are ``related``
-    ((owners, owners) bool, related_owners: a robot's plates on its body, hair on the head), not where
-    two limbs merely touch.  The shell farther from the body follows (of two as far, the smaller).  A
-    rigid shell that holds no bone (``loose``, (label count,) bool) first takes its bone from under it.
-    (Rigid shells that hold a bone, a chibi's head or a robot's limb piece, follow too: left out,
-    measured coarse 88.7 -> 89.4 % but the artists' closed seams 3.4 -> 5.5 % of height.)"""
+    ``fixed`` (points,) bool: the rigid shells (weights_contact.make_rigid); ``loose`` (label count,)
+    bool: shells that hold no bone (weights_contact.loose_shells), of which a rigid one first takes
+    its bone from the shell it lies on (settle_rigid_followers); ``root``: the root joint, to find the
+    body's shell by; ``related`` (owners, owners) bool: related_owners."""
     if len(tri) == 0:
         return 0
     loose = np.zeros(label.max() + 1, dtype=bool) if loose is None else loose
-    contacts = contact_pairs(points, tri, label)
-    point, corners, bary = contacts
+    point, corners, bary = contact_pairs(points, tri, label)
+    if len(point) == 0:
+        return 0
     parent = support_tree(label, point, corners, body_shell(points, label, root, tri))
     a, b = label[point], label[corners[:, 0]]
+    on = parent[a] == b
+    settle_rigid_followers(label, w, fixed, loose, parent, point[on], corners[on], bary[on])
     joined = (parent[a] == b) | (parent[b] == a)
-    if related is not None and len(point):
+    if related is not None:
         joined |= related[w[point].argmax(axis=1), np.einsum("pk,pkj->pj", bary, w[corners]).argmax(axis=1)]
-    area = np.bincount(label, minlength=len(parent)).astype(float)
-    key = tree_depth(parent) + 0.5 * (1.0 - area / max(area.max(), 1.0))  # the follower's is larger
-    follows = joined & (key[a] > key[b])
-    lead = joined & (key[b] > key[a])
-    point, corners, bary = band_pairs(points, tri, label, contacts, follows, lead)
-    if loose is not None and len(point):
-        settle_rigid_followers(label, w, fixed, loose, parent, point, corners, bary)
-    apply_band(points, label, w, point, corners, bary)
-    return len(point)
+    # Rigid shells meet halfway too: kept rigid, the seams the artists keep closed opened (1.2 -> 5.5 %).
+    j = np.flatnonzero(joined)
+    close_seams(w, point[j], corners[j], bary[j], np.zeros(len(points), dtype=bool))
+    return len(j)
 
 
-def related_owners(owners, parents, hops=1):
+def related_owners(owners, parents, hops=2):
     """(O, O) bool: owners one of which is the other's ancestor within ``hops`` parent links (itself
-    included): a bone and its parent, not two thighs (siblings) nor an arm and the head.  (Two links,
-    the arm and the chest its clavicle hangs from, measured worse: KayKit_Barbarian's closed seams
-    1.2 -> 2.7 % of height.)"""
+    included): a bone and its parent, an arm and the chest its clavicle hangs from, the head and the
+    chest below the neck; not two thighs (siblings) nor an arm and the head.  (One link measured:
+    KayKit_Knight's closed seams 0.46 -> 0.88 % of height, KayKit_Rogue's 0.26 -> 1.01 %.)"""
     parents = np.asarray(parents)
     col = {int(j): c for c, j in enumerate(owners)}
     near = np.eye(len(owners), dtype=bool)

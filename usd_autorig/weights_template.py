@@ -125,7 +125,8 @@ def between_legs(seg, seg_dist, target, owner, owners, parents, names):
         mine = owner[seg] == j
         d.append(np.where(mine, seg_dist, np.inf).min(axis=1))
     near, far = np.minimum(*d), np.maximum(*d)
-    torn = np.isfinite(far) & (far <= BETWEEN_LEGS * near)
+    torn = np.isfinite(far)  # both thighs among its candidate bones
+    torn[torn] = far[torn] <= BETWEEN_LEGS * near[torn]
     slots = torn[:, None] & np.isin(owner[seg], thigh)
     target[slots] = col[parents[thigh[0]]]
     return target
