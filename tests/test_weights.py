@@ -480,8 +480,8 @@ def test_touching_seams_close_and_the_rest_keeps_its_weights():
     vertices, faces, _ = concatenate({k: parts[k] for k in ("torso", "neck", "head")})
     scene = RayScene(vertices, faces)
     nod = subtree_turn(pos, "Head", rotation_x(30))
-    closed_w = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, seams=True)
-    loose = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, seams=False)
+    closed_w = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, seams="all")
+    loose = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, seams="none")
     check_valid(closed_w, len(vertices))
     opened, closed = seam_gap(vertices, faces, loose, nod), seam_gap(vertices, faces, closed_w, nod)
     assert closed < 0.005 and opened > 2 * closed
@@ -590,39 +590,6 @@ def test_a_flap_beside_a_limb_sees_its_bone_across_the_gap(monkeypatch):
     assert sight[0, 0] == W.ACROSS_GAP
     monkeypatch.setattr(W, "CROSS_GAPS", False)
     assert W._nearest_bones(outer, normal, starts, ends, scene, normals)[2][0, 0] == W.HIDDEN
-
-
-def test_support_tree_follows_what_a_shell_lies_on_not_what_it_touches():
-    """Two feet each lying on its shin, toes touching: each foot's parent is its shin, and the shins
-    hang from the body; the toes' contact is off the tree (weights_band.support_tree)."""
-    from usd_autorig.weights_band import support_tree, tree_depth
-
-    # Shells: 0 body, 1 left shin, 2 right shin, 3 left foot, 4 right foot; one vertex each is enough.
-    label = np.arange(5)
-    pairs = [(1, 0)] * 12 + [(2, 0)] * 12 + [(3, 1)] * 9 + [(4, 2)] * 9 + [(3, 4)] * 2
-    point = np.array([p for p, _ in pairs])
-    corners = np.array([[c, c, c] for _, c in pairs])
-    parent = support_tree(label, point, corners, body=0)
-    assert parent.tolist() == [-1, 0, 0, 1, 2]
-    assert tree_depth(parent).tolist() == [0, 1, 1, 2, 2]
-
-
-def test_a_rigid_piece_without_a_bone_takes_its_bone_from_the_surface_under_it():
-    """A robot's ear piece on the side of a big head, made rigid to the arm beside it by its own solve,
-    moves with the head it lies on (weights_band.settle_rigid_followers)."""
-    from usd_autorig.weights_band import settle_rigid_followers
-
-    label = np.array([0, 0, 0, 1, 1, 1])
-    w = np.array([[0.0, 1.0]] * 3 + [[1.0, 0.0]] * 3)  # columns: arm, head
-    fixed = np.array([False] * 3 + [True] * 3)
-    loose = np.array([False, True])
-    parent = np.array([-1, 0])
-    point, corners, bary = np.array([3, 4]), np.array([[0, 1, 2], [0, 1, 2]]), np.full((2, 3), 1 / 3)
-    settle_rigid_followers(label, w, fixed, loose, parent, point, corners, bary)
-    assert w[3:].tolist() == [[0.0, 1.0]] * 3
-    w[3:] = [1.0, 0.0]
-    settle_rigid_followers(label, w, fixed, np.array([False, False]), parent, point, corners, bary)
-    assert w[3:].tolist() == [[1.0, 0.0]] * 3  # a piece holding a bone keeps its own
 
 
 def test_a_point_between_the_legs_goes_to_the_hips(monkeypatch):

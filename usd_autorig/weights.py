@@ -110,7 +110,7 @@ def bone_segments(positions, parents, names=None):
 def compute_weights(vertices, faces, positions, parents, names=None, scene: RayScene | None = None,
                     max_influences: int = 4, laplacian: str = "cotan", contacts: bool = False,
                     rigid: bool = True, clavicle: bool = True, layers: bool = True, bones: str = "template",
-                    seams: bool = False, hips: bool = True) -> SkinWeights:
+                    seams: str = "loose", hips: bool = True) -> SkinWeights:
     """Bone-heat skin weights (Baran & Popovic 2007) for every vertex, top ``max_influences`` joints.
 
     ``vertices`` are all bound points (N, 3) and ``faces`` (M, 3) their triangles, in the normalised
@@ -125,9 +125,10 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     a loose layer hanging from the trunk (a cape, a hood) is heated by trunk bones only.  ``contacts``: points
     of a shell lying on a larger one take its weights (off by default: benchmarks/weights.py measured
     the seam gap 37 -> 7.7 % of height but agreement 88.3 -> 86.8 %, deformation 0.555 -> 0.629 %).
-    ``seams``: the seams between touching shells that should move together meet halfway instead
-    (weights_band; off by default: the seams the artists keep closed 21.1 -> 1.2 % of height, but
-    agreement 90.2 -> 88.9 %, deformation 0.486 -> 0.499 %).  ``hips``: the buttock heats the hips (weights_template.hip_owner).
+    ``seams``: which seams between touching shells that should move together meet halfway
+    (weights_band.close_touching_seams): "loose" (default: where one side holds no bone), "all", or
+    "none".  Measured against "none": the seams the artists keep closed 21.1 -> 5.5 % ("all": 1.2 %)
+    of height, agreement 90.2 -> 90.0 % (88.9 %), deformation 0.486 -> 0.485 % (0.499 %).  ``hips``: the buttock heats the hips (weights_template.hip_owner).
     """
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
@@ -160,13 +161,15 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         scene_normals = _scene_normals(scene)
     seg, seg_dist, sight = _nearest_bones(points, normals, starts, ends, scene, scene_normals)
     trunk = trunk_bones(owner, names) if layers else np.zeros(0, dtype=np.int64)
+    no_bone = None  # the shells no bone passes inside (weights_contact.loose_shells), once
     if len(trunk) >= seg.shape[1] and len(tri):
         # A separate shell with no bone inside it (a cape, a hood, hair) hangs from the trunk: its
         # bones are the spine's and the head's, not the thighs' its hem reaches down to.
         # ... if it hangs from there at all: part of it nearest a trunk bone (not a hand's piece).
         near_trunk = np.bincount(label, weights=np.isin(seg[:, 0], trunk), minlength=label.max() + 1)
         near_trunk /= np.maximum(np.bincount(label, minlength=label.max() + 1), 1)
-        hanging = loose_shells(points, tri, label, starts, ends) & (near_trunk >= HANGING_SHARE)
+        no_bone = loose_shells(points, tri, label, starts, ends)
+        hanging = no_bone & (near_trunk >= HANGING_SHARE)
         loose = np.flatnonzero(hanging[label] & active)
         if len(loose):
             normal = None if normals is None else normals[loose]
@@ -229,9 +232,11 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
                                _body_joint(positions, owner, names))
         if coupling is not None:
             close_seams(w, *coupling, fixed)
-        elif seams:
-            close_touching_seams(points, tri, label, w, fixed, _body_joint(positions, owner, names),
-                                 loose_shells(points, tri, label, starts, ends), related_owners(owners, parents))
+        elif seams != "none":
+            if no_bone is None:
+                no_bone = loose_shells(points, tri, label, starts, ends)
+            close_touching_seams(points, tri, label, w, fixed, _body_joint(positions, owner, names), no_bone,
+                                 related_owners(owners, parents), seams)
 
     cols, weights = _top_influences(w, p, max_influences)
     # Padding slots (weight 0) point at joint 0 rather than at whatever joint was dropped there.
@@ -371,9 +376,10 @@ def _variant(**fixed):
 
 # The weight methods benchmarks/weights.py --method compares (all with compute_weights' signature).
 METHODS = {
-    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False, layers=False, seams=False, hips=False),  # as before issue 12
-    "heat-contacts": _variant(contacts=True),
-    "heat-seams": _variant(seams=True),
+    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False, layers=False, seams="none", hips=False),  # as before issue 12
+    "heat-open": _variant(seams="none"),
+    "heat-contacts": _variant(contacts=True, seams="none"),
+    "heat-seams": _variant(seams="all"),
     "heat": compute_weights,
     "robust-heat": _variant(laplacian="robust"),
     "voxel": compute_voxel_weights,

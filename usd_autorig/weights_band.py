@@ -13,10 +13,13 @@ one's ancestor within two links (related_owners: a collar piece and the arm besi
 Two shells that merely touch at rest (the toes of two feet, an arm against a big head, two thighs
 side by side) are neither, and part in a pose as they do in the artists' rigs.
 
-Measured (benchmarks/weights.py --method heat-seams, seams the artists' rigs keep closed, max over
-the shared characters): this 1.23 % of height; a one-sided band (the follower's points take the
-surface under them, fading out over 1 % of height) 3.44 %; that band joining every touching shell,
-the larger leading, 2.06 %; without closing seams 21.1 %.
+Measured (benchmarks/weights.py, seams the artists' rigs keep closed, max over the shared
+characters): this 1.23 % of height (coarse agreement 88.9 %); only where one side holds no bone
+(the default) 5.47 % (90.0 %); a one-sided band (the follower's points take the surface under them,
+fading out over 1 % of height) 3.44 % (89.0 %); that band joining every touching shell, the larger
+leading, 2.06 % (88.7 %); without closing seams 21.1 % (90.2 %).  Joining the articulations
+between parts that hold bones is what costs the agreement: on low-poly chibis and robots their
+touching points carry much of the surface, and the artists mostly let those seams open.
 """
 
 from __future__ import annotations
@@ -79,12 +82,14 @@ def tree_depth(parent):
     return depth
 
 
-def settle_rigid_followers(label, w, fixed, loose, parent, point, corners, bary):
-    """A rigid shell that holds no bone (``loose``: an ear piece on a robot's head, a hair card, a
-    button) takes its one bone from the surface it lies on, not from its own solve: heated by its
-    nearest bone alone, a piece on the side of a big head takes the arm beside it.  The bone is the
-    one carrying most weight under its band points; shells nearer the body settle first (a pin on a
-    hat on the head).  In place on ``w``; returns the shells changed."""
+def settle_rigid_followers(label, w, fixed, loose, parent, point, corners, bary, related=None):
+    """A rigid shell that holds no bone (``loose``: an ear piece on a robot's head, a hood's piece, a
+    button) takes its one bone from the surface it lies on, where its own solve gave it a bone
+    unrelated to that surface's (``related``, (owners, owners) bool; None: any other bone): heated
+    by its nearest bone alone, a piece on the side of a big head takes the arm beside it.  A piece
+    whose bone is the surface's or a near one keeps it (a robot's shoulder ball on its chest is the
+    arm's).  The bone is the one carrying most weight under its touching points; shells nearer the
+    body settle first (a pin on a hat on the head).  In place on ``w``; returns the shells changed."""
     depth = tree_depth(parent)
     rigid = np.bincount(label, weights=fixed, minlength=len(parent)) > 0
     chosen = rigid & loose & (parent >= 0)
@@ -100,6 +105,11 @@ def settle_rigid_followers(label, w, fixed, loose, parent, point, corners, bary)
         total = np.zeros((len(shells), w.shape[1]))
         np.add.at(total, inverse, under)
         bone = total.argmax(axis=1)
+        own = w[point[at]].argmax(axis=1)[np.unique(inverse, return_index=True)[1]]  # one-hot: the shell's
+        away = bone != own if related is None else ~related[own, bone]
+        shells, bone = shells[away], bone[away]
+        if not len(shells):
+            continue
         bone_of = np.full(len(parent), -1)
         bone_of[shells] = bone
         rows = np.flatnonzero(np.isin(label, shells) & fixed)
@@ -109,14 +119,17 @@ def settle_rigid_followers(label, w, fixed, loose, parent, point, corners, bary)
     return changed
 
 
-def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, related=None):
+def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, related=None, which="all"):
     """Close the seams between touching shells that should move together (module docstring), in place
     on the solved weights ``w`` (points, owners); returns the contact count joined.
 
     ``fixed`` (points,) bool: the rigid shells (weights_contact.make_rigid); ``loose`` (label count,)
     bool: shells that hold no bone (weights_contact.loose_shells), of which a rigid one first takes
     its bone from the shell it lies on (settle_rigid_followers); ``root``: the root joint, to find the
-    body's shell by; ``related`` (owners, owners) bool: related_owners."""
+    body's shell by; ``related`` (owners, owners) bool: related_owners.  ``which``: "all" such seams,
+    or only "loose" ones, where one side holds no bone (hair, clothes, a hood's or a robot's pieces):
+    the seams between two parts holding bones (a chibi's head on its torso, an arm sunk into the
+    body) are articulations, where closing them costs agreement with the artists (module docstring)."""
     if len(tri) == 0:
         return 0
     loose = np.zeros(label.max() + 1, dtype=bool) if loose is None else loose
@@ -126,13 +139,24 @@ def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, re
     parent = support_tree(label, point, corners, body_shell(points, label, root, tri))
     a, b = label[point], label[corners[:, 0]]
     on = parent[a] == b
-    settle_rigid_followers(label, w, fixed, loose, parent, point[on], corners[on], bary[on])
+    settle_rigid_followers(label, w, fixed, loose, parent, point[on], corners[on], bary[on], related)
     joined = (parent[a] == b) | (parent[b] == a)
+    own, under = w[point].argmax(axis=1), np.einsum("pk,pkj->pj", bary, w[corners]).argmax(axis=1)
     if related is not None:
-        joined |= related[w[point].argmax(axis=1), np.einsum("pk,pkj->pj", bary, w[corners]).argmax(axis=1)]
-    # Rigid shells meet halfway too: kept rigid, the seams the artists keep closed opened (1.2 -> 5.5 %).
+        joined |= related[own, under]
+    if which == "loose":
+        joined &= loose[a] | loose[b]
+        # A rigid piece holding no bone stays rigid (below), so on a part that holds bones it joins
+        # only the surface of its own bone: one that kept a bone of its own beside the surface's (a
+        # robot's shoulder ball on the chest) is an articulation too, and the surface around it would
+        # take its bone (RobotExpressive's agreement 94.0 -> 96.1 %, its closed seams 3.7 -> 5.0 %).
+        piece = (np.bincount(label, weights=fixed, minlength=len(parent)) > 0) & loose
+        joined &= ~(((piece[a] & ~loose[b]) | (piece[b] & ~loose[a])) & (own != under))
+    # A rigid piece holding no bone (settled above: a prop in the hand, an ear piece) stays rigid, the
+    # surface under it takes its weights; rigid parts holding a bone meet halfway (kept rigid too, the
+    # seams the artists keep closed opened 1.2 -> 5.5 % of height with "all").
     j = np.flatnonzero(joined)
-    close_seams(w, point[j], corners[j], bary[j], np.zeros(len(points), dtype=bool))
+    close_seams(w, point[j], corners[j], bary[j], fixed & loose[label])
     return len(j)
 
 

@@ -143,26 +143,33 @@ def close_seams(w, point, corners, bary, fixed):
     Points of a rigid shell (``fixed``) keep theirs: the other side takes them."""
     if len(point) == 0:
         return w
+    # Only the rows the contacts touch change: iterate on them alone, with the scatter of every
+    # round's moves as two sparse matrices (np.add.at per round cost 5x more on a head of hair).
+    rows, local = np.unique(np.concatenate([point, corners.ravel()]), return_inverse=True)
+    lp, lc = local[: len(point)], local[len(point):].reshape(corners.shape)
+    sub = w[rows]
     free_point = ~fixed[point]
     free_corner = ~fixed[corners]
+    both = free_point & free_corner.any(axis=1)
+    # Who moves: both halfway when both may, else the free side all the way.
+    f_point = np.where(both, 0.5, np.where(free_point, 1.0, 0.0))
+    f_under = np.where(both, 0.5, np.where(free_point, 0.0, 1.0))
+    share = bary * free_corner  # the under-point's change goes to its free corners by barycentric share
+    norm = np.maximum((share ** 2).sum(axis=1, keepdims=True), 1e-12)
+    m, n = len(rows), len(point)
+    count = np.bincount(lp, minlength=m) + np.bincount(lc.ravel(), weights=(share > 0).ravel(), minlength=m)
+    scale = 1.0 / np.maximum(count, 1.0)
+    # step = scale * (P^T (-f_point gap) + C^T (f_under gap)), gap = w[point] - bary . w[corners].
+    to_point = sp.csr_matrix((scale[lp] * -f_point, (lp, np.arange(n))), shape=(m, n))
+    to_corner = sp.csr_matrix(((share / norm * f_under[:, None]).ravel() * scale[lc.ravel()],
+                               (lc.ravel(), np.repeat(np.arange(n), 3))), shape=(m, n))
+    scatter = (to_point + to_corner).tocsr()
+    gather = sp.csr_matrix((np.c_[np.ones(n), -bary].ravel(), (np.repeat(np.arange(n), 4), np.c_[lp, lc].ravel())),
+                           shape=(n, m))
     for _ in range(SEAM_ROUNDS):
-        under = np.einsum("pk,pkj->pj", bary, w[corners])
-        gap = w[point] - under
-        both = free_point & free_corner.any(axis=1)
-        # Who moves: both halfway when both may, else the free side all the way.
-        move_point = np.where(both, 0.5, np.where(free_point, 1.0, 0.0))[:, None] * -gap
-        move_under = np.where(both, 0.5, np.where(free_point, 0.0, 1.0))[:, None] * gap
-        step = np.zeros_like(w)
-        count = np.zeros(len(w))
-        np.add.at(step, point, move_point)
-        np.add.at(count, point, 1.0)
-        share = bary * free_corner  # the under-point's change goes to its free corners by barycentric share
-        norm = np.maximum((share ** 2).sum(axis=1, keepdims=True), 1e-12)
-        for k in range(3):
-            np.add.at(step, corners[:, k], move_under * (share[:, k:k + 1] / norm))
-            np.add.at(count, corners[:, k], (share[:, k] > 0).astype(float))
-        w += step / np.maximum(count, 1.0)[:, None]
-        np.clip(w, 0.0, None, out=w)
+        sub += scatter @ (gather @ sub)
+        np.clip(sub, 0.0, None, out=sub)
+    w[rows] = sub
     return w
 
 

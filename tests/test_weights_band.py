@@ -1,0 +1,83 @@
+"""The seams between touching shells (usd_autorig.weights_band): which shell lies on which, rigid
+pieces that hold no bone, and seams kept closed on the synthetic humanoid of tests/test_weights.py."""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from test_weights import (NAMES, PARENTS, T_ARMS, check_valid, compute_weights, concatenate, humanoid, rotation_x,
+                          skin, subtree_turn, tube)
+from usd_autorig.raycast import RayScene
+
+
+def seam_gap_between(vertices, faces, sw, transforms, a, b, parts) -> float:
+    """seam_gap over the contacts between parts ``a`` and ``b`` only."""
+    from usd_autorig.weights_contact import contact_pairs
+
+    label = np.repeat(np.arange(len(parts)), [len(m.vertices) for m in parts.values()])
+    names = list(parts)
+    point, corners, bary = contact_pairs(vertices, faces, label, tol=0.0025)
+    pair = {names.index(a), names.index(b)}
+    mine = np.array([{label[p], label[c[0]]} == pair for p, c in zip(point, corners)], dtype=bool)
+    point, corners, bary = point[mine], corners[mine], bary[mine]
+    assert len(point) > 20, "the parts do not touch: the test would prove nothing"
+    rest = np.linalg.norm(vertices[point] - np.einsum("pk,pkc->pc", bary, vertices[corners]), axis=1)
+    posed = skin(vertices, sw, transforms)
+    moved = np.linalg.norm(posed[point] - np.einsum("pk,pkc->pc", bary, posed[corners]), axis=1)
+    return float((moved - rest).max())
+
+
+def test_support_tree_follows_what_a_shell_lies_on_not_what_it_touches():
+    """Two feet each lying on its shin, toes touching: each foot's parent is its shin, and the shins
+    hang from the body; the toes' contact is off the tree (weights_band.support_tree)."""
+    from usd_autorig.weights_band import support_tree, tree_depth
+
+    # Shells: 0 body, 1 left shin, 2 right shin, 3 left foot, 4 right foot; one vertex each is enough.
+    label = np.arange(5)
+    pairs = [(1, 0)] * 12 + [(2, 0)] * 12 + [(3, 1)] * 9 + [(4, 2)] * 9 + [(3, 4)] * 2
+    point = np.array([p for p, _ in pairs])
+    corners = np.array([[c, c, c] for _, c in pairs])
+    parent = support_tree(label, point, corners, body=0)
+    assert parent.tolist() == [-1, 0, 0, 1, 2]
+    assert tree_depth(parent).tolist() == [0, 1, 1, 2, 2]
+
+
+def test_a_rigid_piece_without_a_bone_takes_its_bone_from_the_surface_under_it():
+    """A robot's ear piece on the side of a big head, made rigid to the arm beside it by its own solve,
+    moves with the head it lies on (weights_band.settle_rigid_followers)."""
+    from usd_autorig.weights_band import settle_rigid_followers
+
+    label = np.array([0, 0, 0, 1, 1, 1])
+    w = np.array([[0.0, 1.0]] * 3 + [[1.0, 0.0]] * 3)  # columns: arm, head
+    fixed = np.array([False] * 3 + [True] * 3)
+    loose = np.array([False, True])
+    parent = np.array([-1, 0])
+    point, corners, bary = np.array([3, 4]), np.array([[0, 1, 2], [0, 1, 2]]), np.full((2, 3), 1 / 3)
+    settle_rigid_followers(label, w, fixed, loose, parent, point, corners, bary)
+    assert w[3:].tolist() == [[0.0, 1.0]] * 3
+    w[3:] = [1.0, 0.0]
+    settle_rigid_followers(label, w, fixed, np.array([False, False]), parent, point, corners, bary)
+    assert w[3:].tolist() == [[1.0, 0.0]] * 3  # a piece holding a bone keeps its own
+
+
+def test_hair_on_the_neck_keeps_its_seam_closed_by_default():
+    """Hair modelled apart (a sheet over the back of the neck, no bone inside it, resting on the skin)
+    meets the neck's surface under it by default (weights_band.close_touching_seams), so nodding the
+    head opens no seam there; left to their own solves, the two open it."""
+    parts, pos = humanoid(T_ARMS)
+    sheet = tube((0, 0.79, 0), (0, 0.85, 0), 0.0365)
+    c = sheet.triangles_center
+    keep = (np.abs(np.arctan2(c[:, 0], -c[:, 2])) < np.pi / 3) & (c[:, 1] > 0.79) & (c[:, 1] < 0.85)
+    hair = trimesh.Trimesh(sheet.vertices, sheet.faces[keep])
+    hair.remove_unreferenced_vertices()
+    parts = {"torso": parts["torso"], "neck": parts["neck"], "head": parts["head"], "hair": hair}
+    vertices, faces, _ = concatenate(parts)
+    scene = RayScene(vertices, faces)
+    nod = subtree_turn(pos, "Head", rotation_x(30))
+    kept = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene)
+    apart = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, seams="none")
+    check_valid(kept, len(vertices))
+    closed = seam_gap_between(vertices, faces, kept, nod, "hair", "neck", parts)
+    opened = seam_gap_between(vertices, faces, apart, nod, "hair", "neck", parts)
+    assert closed < 0.001 and opened > 5 * closed
