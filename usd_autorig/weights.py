@@ -127,8 +127,8 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     the seam gap 37 -> 7.7 % of height but agreement 88.3 -> 86.8 %, deformation 0.555 -> 0.629 %).
     ``seams``: which seams between touching shells that should move together meet halfway
     (weights_band.close_touching_seams): "loose" (default: where one side holds no bone), "all", or
-    "none".  Measured against "none": the seams the artists keep closed 21.1 -> 5.5 % ("all": 1.2 %)
-    of height, agreement 90.2 -> 90.0 % (88.9 %), deformation 0.486 -> 0.485 % (0.499 %).  ``hips``: the buttock heats the hips (weights_template.hip_owner).
+    "none".  Measured against "none": the seams the artists keep closed 21.1 -> 5.5 % ("all": 1.7 %)
+    of height, agreement 90.2 -> 90.1 % (88.8 %), deformation 0.486 -> 0.482 % (0.496 %).  ``hips``: the buttock heats the hips (weights_template.hip_owner).
     """
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)

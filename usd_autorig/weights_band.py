@@ -14,12 +14,13 @@ Two shells that merely touch at rest (the toes of two feet, an arm against a big
 side by side) are neither, and part in a pose as they do in the artists' rigs.
 
 Measured (benchmarks/weights.py, seams the artists' rigs keep closed, max over the shared
-characters): this 1.23 % of height (coarse agreement 88.9 %); only where one side holds no bone
-(the default) 5.47 % (90.0 %); a one-sided band (the follower's points take the surface under them,
+characters): this 1.66 % of height (coarse agreement 88.8 %); only where one side holds no bone
+(the default) 5.47 % (90.1 %); a one-sided band (the follower's points take the surface under them,
 fading out over 1 % of height) 3.44 % (89.0 %); that band joining every touching shell, the larger
-leading, 2.06 % (88.7 %); without closing seams 21.1 % (90.2 %).  Joining the articulations
-between parts that hold bones is what costs the agreement: on low-poly chibis and robots their
-touching points carry much of the surface, and the artists mostly let those seams open.
+leading, 2.06 % (88.7 %, before weights_template.between_legs); without closing seams 21.1 %
+(90.2 %).  Joining the articulations between parts that hold bones is what costs the agreement: on
+low-poly chibis and robots their touching points carry much of the surface, and the artists mostly
+let those seams open.
 """
 
 from __future__ import annotations
@@ -154,7 +155,7 @@ def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, re
         joined &= ~(((piece[a] & ~loose[b]) | (piece[b] & ~loose[a])) & (own != under))
     # A rigid piece holding no bone (settled above: a prop in the hand, an ear piece) stays rigid, the
     # surface under it takes its weights; rigid parts holding a bone meet halfway (kept rigid too, the
-    # seams the artists keep closed opened 1.2 -> 5.5 % of height with "all").
+    # seams the artists keep closed opened 1.2 -> 5.5 % of height with "all", at an earlier step).
     j = np.flatnonzero(joined)
     close_seams(w, point[j], corners[j], bary[j], fixed & loose[label])
     return len(j)
