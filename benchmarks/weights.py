@@ -147,6 +147,7 @@ def summarise(rows: list[dict], skipped: list[str]) -> dict:
         "coarse": mean("coarse"), "coarse_min": extreme("coarse", np.min),
         "coarse_min_name": min(ok, key=lambda r: r["coarse"])["name"] if ok else None,
         "deform_mean": mean("deform_mean"), "deform_p95": mean("deform_p95"),
+        "deform_role_mean": mean("deform_role_mean"), "deform_role_p95": mean("deform_role_p95"),
         "seam_gap_max": extreme("seam_gap", np.max), "artist_seam_gap_max": extreme("artist_seam_gap", np.max),
         "kept_seam_gap_max": extreme("kept_seam_gap", np.max),
         "kept_seam_gap_max_name": max(ok, key=lambda r: r["kept_seam_gap"])["name"] if ok else None,
@@ -188,7 +189,8 @@ def print_table(rows: list[dict], summary: dict, title: str = "", out=None) -> N
     print(file=out)
     if s["scored"]:
         print(f"{s['scored']} characters: coarse mean {fmt(s['coarse'] * 100)} %, min {fmt(s['coarse_min'] * 100)} % "
-              f"({s['coarse_min_name']}); deformation mean {fmt(s['deform_mean'], '.3f')} %, p95 {fmt(s['deform_p95'], '.2f')} %; "
+              f"({s['coarse_min_name']}); deformation mean {fmt(s['deform_mean'], '.3f')} %, p95 {fmt(s['deform_p95'], '.2f')} % "
+              f"(by body part {fmt(s['deform_role_mean'], '.3f')} %, {fmt(s['deform_role_p95'], '.2f')} %); "
               f"seam gap max {fmt(s['seam_gap_max'], '.2f')} % (artist's {fmt(s['artist_seam_gap_max'], '.2f')} %), "
               f"kept seams {fmt(s['kept_seam_gap_max'], '.2f')} % ({s['kept_seam_gap_max_name']}); "
               f"unweighted {s['unweighted']}; overlap {fmt(s['overlap'], '.3f')}; weights {fmt(s['time_s'], '.2f')} s mean", file=out)

@@ -23,6 +23,12 @@ characters the project has not seen, so nothing here looks at which character it
   piece the artist leaves on the head while the shoulder under it turns, and would drop a sleeve's
   cuff on a forearm whose artist weights blend forearm and hand.  The threshold is a fifth of the
   acceptance (0.5 %), so a seam the artist already opens a little does not count as kept.
+- **Deformation by body part** (beside the literal one): the same poses, each turning the joints
+  whose body part (fine role) lies at or below the posed one, not the joint's descendants in each
+  rig's hierarchy.  Some artists hang the foot from the root for IK (the Quaternius rigs' Foot.R
+  under "Bone"): literally, the artist's foot stays planted while ours follows the knee, and that
+  foot alone decides those characters' knee and hip poses (Quaternius_Male_Casual's knee pose:
+  11.4 % of height on the feet, under 2 % elsewhere).
 - **Unweighted**: vertices whose weights do not sum to 1.
 """
 
@@ -205,6 +211,30 @@ def moved_share(side: RigSide, role: str, indices, weights) -> np.ndarray:
     return (np.asarray(weights, np.float64) * moving[np.asarray(indices)]).sum(axis=1)
 
 
+# Fine roles (FORMAT.md) -> the role above them in the body, for deformation_by_role.
+ROLE_ABOVE: dict[str, str | None] = {"hips": None, "spine": "hips", "chest": "spine", "neck": "chest", "head": "neck"}
+for _s in SIDES:
+    ROLE_ABOVE.update({f"{_s}_shoulder": "chest", f"{_s}_upperarm": f"{_s}_shoulder", f"{_s}_elbow": f"{_s}_upperarm",
+                       f"{_s}_wrist": f"{_s}_elbow", f"{_s}_hip": "hips", f"{_s}_knee": f"{_s}_hip",
+                       f"{_s}_ankle": f"{_s}_knee", f"{_s}_toe": f"{_s}_ankle"})
+del _s
+
+
+def moved_share_by_role(side: RigSide, role: str, indices, weights) -> np.ndarray:
+    """moved_share over the joints whose body part lies at or below ``role`` (the foot moves with the
+    knee even where the rig hangs the foot from its root, as IK rigs do), rather than over the joint's
+    descendants in the rig's own hierarchy."""
+    def below(r):
+        while r is not None:
+            if r == role:
+                return True
+            r = ROLE_ABOVE.get(r)
+        return False
+
+    moving = np.array([below(r) for r in side.joint_role], dtype=bool)
+    return (np.asarray(weights, np.float64) * moving[np.asarray(indices)]).sum(axis=1)
+
+
 def pose_points(points, share, rotation, pivot) -> np.ndarray:
     """LBS with one rigid transform on the turned joints and identity elsewhere."""
     turned = (points - pivot) @ rotation.T + pivot
@@ -255,7 +285,7 @@ def touching_pairs(vertices, faces, label, height):
 def deformation(vertices, faces, height, up, forward, ours: RigSide, o_idx, o_w, artist: RigSide, a_idx, a_w,
                 scored, touch) -> dict:
     """Deformation error (ours vs the artist's) and seam gaps (ours, and the artist's for reference)."""
-    dists, gaps, art_gaps, kept_gaps, done, skipped = [], [0.0], [0.0], [0.0], [], []
+    dists, by_role, gaps, art_gaps, kept_gaps, done, skipped = [], [], [0.0], [0.0], [0.0], [], []
     kept_points = np.zeros(0, dtype=np.int64)
     tv, tf, tb, td = touch
     for label, role, degrees, kind, toward in POSES:
@@ -269,6 +299,9 @@ def deformation(vertices, faces, height, up, forward, ours: RigSide, o_idx, o_w,
             share = moved_share(side, role, idx, w)
             posed[key] = pose_points(vertices, share, rot, side.positions[side.role_joint[role]])
         dists.append(np.linalg.norm(posed["ours"] - posed["artist"], axis=1)[scored] / height * 100)
+        part = [pose_points(vertices, moved_share_by_role(side, role, idx, w), rot, side.positions[side.role_joint[role]])
+                for side, idx, w in ((ours, o_idx, o_w), (artist, a_idx, a_w))]
+        by_role.append(np.linalg.norm(part[0] - part[1], axis=1)[scored] / height * 100)
         done.append(label)
         if len(tv):
             opened = {}
@@ -283,9 +316,12 @@ def deformation(vertices, faces, height, up, forward, ours: RigSide, o_idx, o_w,
                 kept_gaps.append(float(opened["ours"][kept].max()))
             kept_points = np.union1d(kept_points, np.flatnonzero(kept))
     d = np.concatenate(dists) if dists else np.zeros(0)
+    dr = np.concatenate(by_role) if by_role else np.zeros(0)
     nan = float("nan")
     return {"deform_mean": float(d.mean()) if len(d) else nan,
             "deform_p95": float(np.percentile(d, 95)) if len(d) else nan,
+            "deform_role_mean": float(dr.mean()) if len(dr) else nan,
+            "deform_role_p95": float(np.percentile(dr, 95)) if len(dr) else nan,
             "seam_gap": max(gaps), "artist_seam_gap": max(art_gaps), "touching_points": int(len(tv)),
             "kept_seam_gap": max(kept_gaps), "kept_points": int(len(kept_points)),
             "poses": done, "poses_skipped": skipped}

@@ -130,3 +130,16 @@ def test_identical_rigs_deform_alike_and_a_torn_seam_is_measured():
     # Both rigs tear it (two limbs that touch at rest): the literal gap counts it, the kept one not.
     d = S.deformation(verts, faces, 1.0, up, fwd, rig, idx, torn, rig, idx, torn, scored, touch)
     assert d["seam_gap"] > 5 and d["kept_seam_gap"] == pytest.approx(0, abs=1e-9)
+
+
+def test_a_foot_hung_from_the_root_moves_with_the_knee_by_body_part():
+    """An IK rig hangs the foot from the root: the literal pose leaves it behind, the pose by body
+    part turns it with the knee."""
+    names = ("root", "thigh", "knee", "foot")
+    rig = S.RigSide(names, np.array([-1, 0, 1, 0]), np.array([[0, 1, 0], [0.1, 0.9, 0], [0.1, 0.5, 0], [0.1, 0.1, 0]], float),
+                    ("hips", "l_hip", "l_knee", "l_ankle"), {"hips": 0, "l_hip": 1, "l_knee": 2, "l_ankle": 3})
+    idx, w = np.array([[3], [2]]), np.array([[1.0], [1.0]])  # a foot vertex, a shin vertex
+    np.testing.assert_allclose(S.moved_share(rig, "l_knee", idx, w), [0.0, 1.0])
+    np.testing.assert_allclose(S.moved_share_by_role(rig, "l_knee", idx, w), [1.0, 1.0])
+    np.testing.assert_allclose(S.moved_share_by_role(rig, "l_hip", idx, w), [1.0, 1.0])
+    np.testing.assert_allclose(S.moved_share_by_role(rig, "l_elbow", idx, w), [0.0, 0.0])
