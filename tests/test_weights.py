@@ -473,22 +473,22 @@ def test_seam_between_two_shells_stays_closed():
     assert opened > 2 * closed  # the seam the contacts close
 
 
-def test_contact_band_closes_the_seam_and_keeps_the_rest():
-    """The same head on its neck with the contact band (weights_band): the seam stays closed, and the
-    head's points away from the band keep the weights of its own solve."""
+def test_touching_seams_close_and_the_rest_keeps_its_weights():
+    """The same head on its neck with its seams closed (weights_band): the seam stays closed, and the
+    head's points away from the neck keep the weights of its own solve."""
     parts, pos = humanoid(T_ARMS)
     vertices, faces, _ = concatenate({k: parts[k] for k in ("torso", "neck", "head")})
     scene = RayScene(vertices, faces)
     nod = subtree_turn(pos, "Head", rotation_x(30))
-    banded = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, band=True)
-    loose = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, band=False)
-    check_valid(banded, len(vertices))
-    opened, closed = seam_gap(vertices, faces, loose, nod), seam_gap(vertices, faces, banded, nod)
+    closed_w = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, seams="all")
+    loose = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, seams="none")
+    check_valid(closed_w, len(vertices))
+    opened, closed = seam_gap(vertices, faces, loose, nod), seam_gap(vertices, faces, closed_w, nod)
     assert closed < 0.005 and opened > 2 * closed
     top = vertices[:, 1] > pos[J["Head"], 1] + 0.05  # the crown, far from the neck
     assert top.sum() > 20
-    np.testing.assert_allclose(banded.weights[top], loose.weights[top], atol=1e-6)
-    np.testing.assert_array_equal(banded.indices[top], loose.indices[top])
+    np.testing.assert_allclose(closed_w.weights[top], loose.weights[top], atol=1e-6)
+    np.testing.assert_array_equal(closed_w.indices[top], loose.indices[top])
 
 
 def test_rigid_prop_moves_with_its_bone():
@@ -590,3 +590,22 @@ def test_a_flap_beside_a_limb_sees_its_bone_across_the_gap(monkeypatch):
     assert sight[0, 0] == W.ACROSS_GAP
     monkeypatch.setattr(W, "CROSS_GAPS", False)
     assert W._nearest_bones(outer, normal, starts, ends, scene, normals)[2][0, 0] == W.HIDDEN
+
+
+def test_a_point_between_the_legs_goes_to_the_hips(monkeypatch):
+    """A flap hanging between the thighs, about as near both: the hips' (weights_template.between_legs),
+    not torn between the two legs nor given to one of them."""
+    from usd_autorig import weights_template
+
+    parts, pos = humanoid(T_ARMS)
+    parts["flap"] = trimesh.Trimesh(*_subdivided(trimesh.creation.box(extents=(0.03, 0.1, 0.03))))
+    parts["flap"].apply_translation((0.0, 0.40, 0.0))
+    vertices, faces, slices = concatenate(parts)
+    rows = np.arange(len(vertices))[slices["flap"]]
+    scene = RayScene(vertices, faces)
+    sw = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene)
+    check_valid(sw, len(vertices))
+    assert np.all(sw.indices[rows, 0] == J["Hips"])
+    monkeypatch.setattr(weights_template, "BETWEEN_LEGS", 0.0)
+    torn = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene)
+    assert np.isin(torn.indices[rows, 0], [J["LeftUpLeg"], J["RightUpLeg"]]).mean() > 0.8  # without the rule

@@ -1,132 +1,171 @@
-"""Seams closed by a contact band: where a separate shell lies on another (a head on a neck, clothes
-over skin, a robot's forearm piece on its upper arm), the follower's points that touch take the
-weights of the leader's surface under them, and the change fades out smoothly into the follower's
-own solve further away.  Both sides of a seam then carry the same weights, so it stays closed in a
-pose, while the rest of each shell keeps the weights its own solve gave it (forcing the whole shell,
-as a stiff coupling in the solve does, drags a collar's weights down the jacket).
+"""Seams closed where separate shells touch: a head on a neck, clothes over skin, hair on the head,
+a robot's plates on its body.  The two surfaces share no vertex, so each got its own weights from
+its own solve, and where they differ the seam opens in a pose.  Where the two sides should move
+together, both meet halfway (weights_contact.close_seams: each touching point and the point under
+it on the other shell move to their mean, round after round), so the seam stays closed while the
+rest of each shell keeps the weights its own solve gave it (forcing the whole shell, as a stiff
+coupling in the solve does, drags a collar's weights down the jacket).
 
-Who follows whom: a rigid part leads (it must move with its bone alone), then the larger shell (the
-body leads its clothes, a head its hair).  A chain (a button on a shirt on the skin) settles in a few
-passes, each leader's band taken from the weights its own band already has.
+Which touching shells should move together: where one lies on the other, on the tree of most
+contact grown from the body (support_tree: clothes on the skin, a hat on the head, a foot on its
+shin, a chibi's head on its torso), or where the bones that dominate the two sides are one bone or
+one's ancestor within two links (related_owners: a collar piece and the arm beside it on the chest).
+Two shells that merely touch at rest (the toes of two feet, an arm against a big head, two thighs
+side by side) are neither, and part in a pose as they do in the artists' rigs.
+
+Measured (benchmarks/weights.py, seams the artists' rigs keep closed, max over the shared
+characters): this 1.66 % of height (coarse agreement 88.8 %); only where one side holds no bone
+(the default) 5.47 % (90.1 %); a one-sided band (the follower's points take the surface under them,
+fading out over 1 % of height) 3.44 % (89.0 %); that band joining every touching shell, the larger
+leading, 2.06 % (88.7 %, before weights_template.between_legs); without closing seams 21.1 %
+(90.2 %).  Joining the articulations between parts that hold bones is what costs the agreement: on
+low-poly chibis and robots their touching points carry much of the surface, and the artists mostly
+let those seams open.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
+import scipy.sparse as sp
 
-from .weights_contact import TOUCH_DISTANCE, contact_pairs
-
-# The change fades to nothing this far (fraction of height) from the band along the follower.
-BAND_FADE = 0.01
-# Band points whose change is blended (Shepard's inverse-distance weighting) at a point nearby.
-BAND_NEIGHBOURS = 8
-# Passes over the contacts (a chain of shells leading one another settles in as many).
-BAND_PASSES = 3
-# A follower's face corner that a leader's point touches is in the band too, however far the corner
-# lies from the leader (a low-poly brim's big triangle resting on the head), up to this distance.
-CORNER_REACH = 0.02
-# Rank a rigid shell gains over any other (shell_rank).
-RIGID_LEAD = 0.0
-# Parent links between a band point's bone and its leader's for the band to join them (related_owners).
-BAND_HOPS = -1  # -1: every contact (1 measured: coarse 89.2 %, but the widest seams, limbs that touch, stay open)
+from .weights_contact import close_seams, contact_pairs
 
 
-def shell_rank(points, tri, label, fixed):
-    """(label count,) rank of every shell: rigid shells above the others, then by area."""
-    a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
-    area = np.bincount(label[tri[:, 0]], weights=np.linalg.norm(np.cross(b - a, c - a), axis=1),
-                       minlength=label.max() + 1)
-    rigid = np.bincount(label, weights=fixed, minlength=label.max() + 1) > 0
-    return area / max(area.max(), 1e-300) + RIGID_LEAD * rigid
+def body_shell(points, label, root=None, tri=None):
+    """The body's shell: the one nearest the root joint (the hips), else the largest by vertices."""
+    used = np.unique(tri) if tri is not None and len(tri) else np.arange(len(points))
+    if root is not None and len(used):
+        return int(label[used[np.argmin(np.linalg.norm(points[used] - root, axis=1))]])
+    return int(np.bincount(label[used]).argmax())
 
 
-def band_pairs(points, tri, label, rank, tol=TOUCH_DISTANCE):
-    """(point (P,), corners (P, 3), barycentric (P, 3)): every follower point of the band and the point
-    under it on the higher-ranked shell it follows."""
-    import igl
+def support_tree(label, point, corners, body):
+    """(label count,) parent shell of every shell, -1 for a root: what each separate shell lies on.
 
-    point, corners, bary = contact_pairs(points, tri, label, tol)
+    Shells are joined by how many of their points touch (contact_pairs, both ways); each shell's
+    parent is its neighbour on the maximum spanning tree of that graph rooted at the body (Prim's
+    tree on the contact counts): a sleeve lies on its arm, a foot on its shin, a hat on the head.  A
+    contact off the tree joins two shells that only touch (the toes of two feet side by side, an arm
+    against a big head): the pose parts them, as the artists' rigs do.  A group of shells touching
+    nothing that leads to the body is rooted at its own largest shell."""
+    from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
+
+    count = label.max() + 1
+    parent = np.full(count, -1, dtype=np.int64)
     if len(point) == 0:
-        return point, corners, bary
-    follows = rank[label[point]] < rank[label[corners[:, 0]]]
-    # The other way round: a leader's point touching a follower's face puts that face's corners in the
-    # band, each taking the leader's weights at its own closest point on the leader.
-    lead = ~follows
-    extra_p, extra_c, extra_b = [], [], []
-    if lead.any():
-        corner_pts = np.unique(np.c_[corners[lead].ravel(), np.repeat(label[point[lead]], 3)], axis=0)
-        corner_pts = corner_pts[rank[label[corner_pts[:, 0]]] < rank[corner_pts[:, 1]]]
-        corner_pts = corner_pts[~np.isin(corner_pts[:, 0], point[follows])]
-        face_shell = label[tri[:, 0]]
-        for s in np.unique(corner_pts[:, 1]):
-            q = corner_pts[corner_pts[:, 1] == s, 0]
-            fs = tri[face_shell == s]
-            d2, fi, closest = igl.point_mesh_squared_distance(points[q], points, fs)
-            near = np.asarray(d2) <= CORNER_REACH ** 2
-            if not near.any():
-                continue
-            f = fs[np.asarray(fi)[near]]
-            a, b, c = (np.ascontiguousarray(points[f[:, i]]) for i in range(3))
-            bc = np.asarray(igl.barycentric_coordinates(np.ascontiguousarray(np.asarray(closest)[near]), a, b, c))
-            bc = np.clip(np.nan_to_num(bc, nan=1.0 / 3), 0.0, 1.0)
-            extra_p.append(q[near])
-            extra_c.append(f)
-            extra_b.append(bc / np.maximum(bc.sum(axis=1, keepdims=True), 1e-12))
-    point = np.concatenate([point[follows]] + extra_p)
-    corners = np.concatenate([corners[follows]] + extra_c)
-    bary = np.concatenate([bary[follows]] + extra_b)
-    # One leader per band point: the first found (a point touching two shells keeps one).
-    point, first = np.unique(point, return_index=True)
-    return point, corners[first], bary[first]
+        return parent
+    a, b = label[point], label[corners[:, 0]]
+    pair = np.unique(np.c_[np.minimum(a, b), np.maximum(a, b)], axis=0, return_counts=True)
+    (lo, hi), touches = pair[0].T, pair[1]
+    # Most contact first: the spanning tree of least 1 / touches is the one of most touches.
+    graph = sp.coo_matrix((1.0 / touches, (lo, hi)), shape=(count, count)).tocsr()
+    tree = minimum_spanning_tree(graph)
+    tree = tree + tree.T
+    n_groups, group = connected_components(tree, directed=False)
+    size = np.bincount(label, minlength=count)
+    for g in range(n_groups):
+        members = np.flatnonzero(group == g)
+        if len(members) < 2:
+            continue
+        root = body if group[body] == g else int(members[np.argmax(size[members])])
+        _, pred = breadth_first_order(tree, root, directed=False, return_predecessors=True)
+        parent[members] = np.where(pred[members] >= 0, pred[members], -1)
+    return parent
 
 
-def apply_band(points, label, w, point, corners, bary, fade=None, related=None):
-    """Band points take their leader's weights; the change fades out over ``fade`` along each follower
-    shell (in place on ``w``, (n, owners)).  ``related`` (owners, owners) bool: a band point follows
-    only where its own dominant bone and the leader's there are one bone or parent and child (a
-    sleeve on its arm, a head on its neck), not where two limbs merely touch (a chibi's legs side by
-    side, an arm against a big head): those part in a pose as the limbs do."""
-    if related is not None and len(point):
-        under = np.einsum("pk,pkj->pj", bary, w[corners]).argmax(axis=1)
-        keep = related[w[point].argmax(axis=1), under]
-        point, corners, bary = point[keep], corners[keep], bary[keep]
+def tree_depth(parent):
+    """(label count,) how many parent links each shell lies below its root."""
+    depth = np.zeros(len(parent), dtype=np.int64)
+    at = parent.copy()
+    while (at >= 0).any():
+        depth += at >= 0
+        at = np.where(at >= 0, parent[np.maximum(at, 0)], -1)
+    return depth
+
+
+def settle_rigid_followers(label, w, fixed, loose, parent, point, corners, bary, related=None):
+    """A rigid shell that holds no bone (``loose``: an ear piece on a robot's head, a hood's piece, a
+    button) takes its one bone from the surface it lies on, where its own solve gave it a bone
+    unrelated to that surface's (``related``, (owners, owners) bool; None: any other bone): heated
+    by its nearest bone alone, a piece on the side of a big head takes the arm beside it.  A piece
+    whose bone is the surface's or a near one keeps it (a robot's shoulder ball on its chest is the
+    arm's).  The bone is the one carrying most weight under its touching points; shells nearer the
+    body settle first (a pin on a hat on the head).  In place on ``w``; returns the shells changed."""
+    depth = tree_depth(parent)
+    rigid = np.bincount(label, weights=fixed, minlength=len(parent)) > 0
+    chosen = rigid & loose & (parent >= 0)
+    changed = np.zeros(0, dtype=np.int64)
+    for d in range(1, int(depth.max(initial=0)) + 1):
+        level = chosen & (depth == d)
+        at = level[label[point]]
+        if not at.any():
+            continue
+        under = np.einsum("pk,pkj->pj", bary[at], w[corners[at]])
+        shell = label[point[at]]
+        shells, inverse = np.unique(shell, return_inverse=True)
+        total = np.zeros((len(shells), w.shape[1]))
+        np.add.at(total, inverse, under)
+        bone = total.argmax(axis=1)
+        own = w[point[at]].argmax(axis=1)[np.unique(inverse, return_index=True)[1]]  # one-hot: the shell's
+        away = bone != own if related is None else ~related[own, bone]
+        shells, bone = shells[away], bone[away]
+        if not len(shells):
+            continue
+        bone_of = np.full(len(parent), -1)
+        bone_of[shells] = bone
+        rows = np.flatnonzero(np.isin(label, shells) & fixed)
+        w[rows] = 0.0
+        w[rows, bone_of[label[rows]]] = 1.0
+        changed = np.concatenate([changed, shells])
+    return changed
+
+
+def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, related=None, which="all"):
+    """Close the seams between touching shells that should move together (module docstring), in place
+    on the solved weights ``w`` (points, owners); returns the contact count joined.
+
+    ``fixed`` (points,) bool: the rigid shells (weights_contact.make_rigid); ``loose`` (label count,)
+    bool: shells that hold no bone (weights_contact.loose_shells), of which a rigid one first takes
+    its bone from the shell it lies on (settle_rigid_followers); ``root``: the root joint, to find the
+    body's shell by; ``related`` (owners, owners) bool: related_owners.  ``which``: "all" such seams,
+    or only "loose" ones, where one side holds no bone (hair, clothes, a hood's or a robot's pieces):
+    the seams between two parts holding bones (a chibi's head on its torso, an arm sunk into the
+    body) are articulations, where closing them costs agreement with the artists (module docstring)."""
+    if len(tri) == 0:
+        return 0
+    loose = np.zeros(label.max() + 1, dtype=bool) if loose is None else loose
+    point, corners, bary = contact_pairs(points, tri, label)
     if len(point) == 0:
-        return w
-    fade = BAND_FADE if fade is None else fade
-    own = w.copy()
-    # Follower shells only: a point's nearest band points must be of its own shell (the shell's label,
-    # far apart on a fourth axis, keeps shells out of each other's neighbourhoods).
-    follower = np.zeros(label.max() + 1, dtype=bool)
-    follower[label[point]] = True
-    rows = np.flatnonzero(follower[label])
-    lift = 10.0 * (1.0 + np.abs(points).max())
-    tree = cKDTree(np.c_[points[point], label[point] * lift])
-    k = min(BAND_NEIGHBOURS, len(point))
-    dist, near = tree.query(np.c_[points[rows], label[rows] * lift], k=k, distance_upper_bound=fade)
-    dist, near = dist.reshape(len(rows), k), near.reshape(len(rows), k)
-    reached = np.isfinite(dist[:, 0])
-    rows, dist, near = rows[reached], dist[reached], near[reached]
-    valid = np.isfinite(dist)
-    near = np.where(valid, near, 0)
-    exact = dist[:, 0] <= 1e-12
-    idw = np.where(valid, 1.0 / np.maximum(dist, 1e-12) ** 2, 0.0)
-    idw[exact] = 0.0
-    idw[exact, 0] = 1.0
-    idw /= idw.sum(axis=1, keepdims=True)
-    s = np.clip(dist[:, 0] / fade, 0.0, 1.0)
-    alpha = 1.0 - s * s * (3.0 - 2.0 * s)
-    for _ in range(BAND_PASSES):
-        target = np.einsum("pk,pkj->pj", bary, w[corners])
-        delta = target - own[point]
-        change = np.einsum("rk,rkj->rj", idw, delta[near]) * alpha[:, None]
-        w[rows] = np.clip(own[rows] + change, 0.0, None)
-        w[rows] /= np.maximum(w[rows].sum(axis=1, keepdims=True), 1e-300)
-    return w
+        return 0
+    parent = support_tree(label, point, corners, body_shell(points, label, root, tri))
+    a, b = label[point], label[corners[:, 0]]
+    on = parent[a] == b
+    settle_rigid_followers(label, w, fixed, loose, parent, point[on], corners[on], bary[on], related)
+    joined = (parent[a] == b) | (parent[b] == a)
+    own, under = w[point].argmax(axis=1), np.einsum("pk,pkj->pj", bary, w[corners]).argmax(axis=1)
+    if related is not None:
+        joined |= related[own, under]
+    if which == "loose":
+        joined &= loose[a] | loose[b]
+        # A rigid piece holding no bone stays rigid (below), so on a part that holds bones it joins
+        # only the surface of its own bone: one that kept a bone of its own beside the surface's (a
+        # robot's shoulder ball on the chest) is an articulation too, and the surface around it would
+        # take its bone (RobotExpressive's agreement 94.0 -> 96.1 %, its closed seams 3.7 -> 5.0 %).
+        piece = (np.bincount(label, weights=fixed, minlength=len(parent)) > 0) & loose
+        joined &= ~(((piece[a] & ~loose[b]) | (piece[b] & ~loose[a])) & (own != under))
+    # A rigid piece holding no bone (settled above: a prop in the hand, an ear piece) stays rigid, the
+    # surface under it takes its weights; rigid parts holding a bone meet halfway (kept rigid too, the
+    # seams the artists keep closed opened 1.2 -> 5.5 % of height with "all", at an earlier step).
+    j = np.flatnonzero(joined)
+    close_seams(w, point[j], corners[j], bary[j], fixed & loose[label])
+    return len(j)
 
 
-def related_owners(owners, parents, hops=1):
-    """(O, O) bool: owners within ``hops`` parent links of each other (itself included)."""
+def related_owners(owners, parents, hops=2):
+    """(O, O) bool: owners one of which is the other's ancestor within ``hops`` parent links (itself
+    included): a bone and its parent, an arm and the chest its clavicle hangs from, the head and the
+    chest below the neck; not two thighs (siblings) nor an arm and the head.  (One link measured:
+    KayKit_Knight's closed seams 0.46 -> 0.88 % of height, KayKit_Rogue's 0.26 -> 1.01 %.)"""
     parents = np.asarray(parents)
     col = {int(j): c for c, j in enumerate(owners)}
     near = np.eye(len(owners), dtype=bool)
@@ -139,13 +178,3 @@ def related_owners(owners, parents, hops=1):
             if k in col:
                 near[c, col[k]] = near[col[k], c] = True
     return near
-
-
-def close_by_band(points, tri, label, w, fixed, related=None):
-    """The contact band over a solved shell set: (the band's point count) after changing ``w`` in place."""
-    if len(tri) == 0:
-        return 0
-    rank = shell_rank(points, tri, label, fixed)
-    point, corners, bary = band_pairs(points, tri, label, rank)
-    apply_band(points, label, w, point, corners, bary, related=related)
-    return len(point)
