@@ -112,6 +112,26 @@ def test_without_a_seam_in_depth_no_arm_is_invented():
         bodymap.body_map(figure(0.08))
 
 
+def test_an_arm_sunk_into_the_torso_is_cut_free_along_the_seam_on_its_far_face():
+    # Flush in front (the torso's front shell covers the arms), but the rays leave that shell
+    # nearer where an arm is sunk into it: a seam on the first shell's far face only.
+    sil = figure(0.08)
+    arm = np.abs(sil.xy(*np.nonzero(sil.mask))[:, 0]) >= 0.15
+    rows, cols = np.nonzero(sil.mask)
+    sil.shell[rows[arm], cols[arm], 1] = sil.shell[rows[arm], cols[arm], 0] - 0.03
+    assert not depth_seams(sil)[:, sil.col(0.16)].any()
+    bmap = bodymap.body_map(sil)
+    assert bmap.freed == {"left", "right"} and bmap.hidden == {"left", "right"}
+    assert all("behind the torso's front" in note for note in bmap.notes)
+    for side in ("left", "right"):
+        assert bmap.armpit[side][1] == pytest.approx(0.58, abs=0.03)
+        assert bmap.hand[side][1] == pytest.approx(0.20, abs=0.01)
+
+
+def test_an_arm_seen_in_front_is_not_taken_as_hidden():
+    assert bodymap.body_map(figure(0.12)).hidden == frozenset()
+
+
 def arms_to_the_floor(belt_z):
     """A chibi with its arms hanging against the body down to the floor: the hands, wider than the
     arms, behind the legs; a belt wider than the torso over the arms' contact with it (``belt_z``

@@ -10,9 +10,10 @@ from skimage.draw import polygon
 
 from .bodymap import SIGN
 from .errors import NotHumanoidError
+from .inside import face_orientation, sphere_directions
 from .joints_march import BRIDGE, STEP, _extend, _within
 from .silhouette import nearest_run
-from .slices import Chain, find_inside, march
+from .slices import _MIN_HIT_SHARE, Chain, cast_slice, find_inside, march
 
 # Pixels by which an arm's march may stray outside the arm's own region (its closing line at the
 # armpit is straight, the barycenters of a round shoulder are not).
@@ -31,7 +32,10 @@ def _arm_chain(scene, sil, bmap, side):
     for t in (0.5, 0.4, 0.6, 0.3, 0.7, 0.25, 0.8):
         e2 = _across_center(sil, armpit + t * (tip - armpit), tip - armpit, region)
         tries.append([e2[0], e2[1], sil.mid_depth(*e2)])
-    entry = find_inside(scene, np.array(tries), out_dir)
+    if side in bmap.hidden:
+        entry = _hidden_entry(scene, np.array(tries), out_dir)
+    else:
+        entry = find_inside(scene, np.array(tries), out_dir)
     if entry is None:
         raise NotHumanoidError(f"no inside point found in the {side} arm")
     own = ndimage.binary_dilation(region, iterations=_REGION_MARGIN)
@@ -73,6 +77,76 @@ def _arm_chain(scene, sil, bmap, side):
         radius = float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]]))
         points = np.vstack([points[0] - radius * out_dir, points])
     return Chain(points=points, slices=slices, stop_reason=outward.stop_reason), entry
+
+
+# Surfaces looked through along a ray for an arm hidden behind the torso's front (torso, arm, torso
+# again, a cape: a handful).
+_LAYERS = 6
+
+
+def _hidden_entry(scene, tries: np.ndarray, out_dir: np.ndarray):
+    """An entry inside an arm that lies inside or behind the torso's front shell (``BodyMap.hidden``).
+
+    Along the ray through each try, the middle between each two surfaces it passes is a candidate.
+    Inside a part, rays in every direction leave it through its surface from inside; between the
+    torso's front and an arm sunk into it, half of them meet the arm from outside.  Of the
+    candidates most inside whose fan across is a limb's (not a plate's: ``_ROUND``), the arm is the
+    one whose fan is narrowest (an arm behind the torso: the torso's own middle is inside too, but
+    its fan spans the torso).  Tries in order, the first that has one; None where none does.
+    """
+    origin_z = float(np.max(tries[:, 2])) + 1.0
+    hits = np.full((len(tries), _LAYERS), np.nan)
+    z = np.full(len(tries), origin_z)
+    live = np.arange(len(tries))
+    down = np.array([0.0, 0.0, -1.0])
+    for k in range(_LAYERS):  # one batched cast per surface passed
+        found = scene.first_hits(np.column_stack([tries[live, :2], z[live]]), np.tile(down, (len(live), 1)))
+        live, dist = live[found.hit], found.distance[found.hit]
+        z[live] -= dist
+        hits[live, k] = z[live]
+        z[live] -= 1e-5
+        if len(live) == 0:
+            break
+    mids = 0.5 * (hits[:, :-1] + hits[:, 1:])
+    which, layer = np.nonzero(np.isfinite(mids))
+    points = np.column_stack([tries[which, :2], mids[which, layer]])
+    inside = _from_inside(scene, points)
+    for n in range(len(tries)):  # a handful of tries, a few fans each
+        mine = np.flatnonzero((which == n) & (inside >= inside[which == n].max(initial=0.0) - _INSIDE_SLACK))
+        best, best_radius = None, np.inf
+        for point in points[mine]:
+            sl = cast_slice(scene, point, out_dir)
+            if sl.hit_share >= _MIN_HIT_SHARE and _roundness(sl.polygon) >= _ROUND and sl.radius < best_radius:
+                best, best_radius = point, sl.radius
+        if best is not None:
+            return best
+    return None
+
+
+def _roundness(polygon: np.ndarray) -> float:
+    """The slice's narrow spread over its wide one (1 for a round limb, near 0 for a plate)."""
+    spread = np.linalg.eigvalsh(np.cov((polygon - polygon.mean(axis=0)).T))
+    return float(np.sqrt(max(spread[-2], 0.0) / max(spread[-1], 1e-18)))
+
+
+# A limb's cross-section is at most this flat (narrow over wide spread; a chibi's slab forearm is
+# 1:2): flatter, the fan lies in a plate of armour or the wall of a sleeve.
+_ROUND = 0.3
+# Candidates whose share of rays leaving from inside is this near the best one's count as inside (of
+# 16 directions, one or two may graze a neighbouring part: the crescent between the torso's front
+# and an arm sunk into it scores 0.6-0.75, inside a part 0.9-1).
+_INSIDE_SLACK = 0.1
+
+
+def _from_inside(scene, points: np.ndarray) -> np.ndarray:
+    """Per point, the share of directions whose first hit leaves a part through its surface (one
+    batched cast; each part's winding as its signed volume says)."""
+    dirs = sphere_directions()
+    rays = np.tile(dirs, (len(points), 1))
+    hits = scene.first_hits(np.repeat(points, len(dirs), axis=0), rays)
+    tri = np.where(hits.hit, hits.triangle, 0)
+    facing = np.einsum("ij,ij->i", hits.normal, rays) * face_orientation(scene)[tri]
+    return (hits.hit & (facing > 0)).reshape(len(points), len(dirs)).mean(axis=1)
 
 
 def _advancing(chain: Chain, start, direction) -> Chain:

@@ -220,7 +220,7 @@ def open_enclosed_gaps(mask: np.ndarray, min_pixels: int = 30) -> np.ndarray:
     return mask
 
 
-def depth_seams(sil: Silhouette, step: float | None = None) -> np.ndarray:
+def depth_seams(sil: Silhouette, step: float | None = None, face: int = 0) -> np.ndarray:
     """Pixels on a seam that runs up and down the silhouette between two parts of the body.
 
     Where an arm hangs in front of, behind or against the torso, the frontal silhouette shows one
@@ -234,11 +234,16 @@ def depth_seams(sil: Silhouette, step: float | None = None) -> np.ndarray:
     are kept: a seam beside a hanging limb runs up and down, while the bottom of a chin or a
     belt's edge runs across.  Faces, coats and armour plates make seams too: what they mean is for
     the body map to decide.
+
+    ``face`` 1 reads the first shell's far face instead of its near one: an arm sunk into the
+    torso (lowered into a chibi's belly) or lying against its back shows no edge in front, but
+    the ray leaves the torso's shell for the arm's (or passes on behind the arm) one step nearer
+    or farther there than beside it.
     """
     k = (SEAM_STEP if step is None else step) * sil.spacing
-    mask = sil.mask
+    mask = sil.mask & np.isfinite(sil.shell[..., face])
     low = -1e9  # outside the silhouette: never nearer than a neighbour, never a seam
-    z = np.where(mask, sil.shell[..., 0], low)
+    z = np.where(mask, sil.shell[..., face], low)
     nb = _shifted(z, 0, 1, low)
     both = mask & _shifted(mask, 0, 1, False)
     seam = both & (nb - z > k)  # this pixel is the farther one of the pair

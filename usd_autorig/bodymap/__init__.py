@@ -17,6 +17,7 @@ outline), ``seams`` (depth seams that free arms lying against the body).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,6 +46,9 @@ class BodyMap:
     # The sides whose arm lies against the body and was cut free along a depth seam: its armpit is
     # the top of the contact, not a fold under an arm clear of the body.
     freed: frozenset = field(default=frozenset())
+    # The freed sides whose seam was seen on the first shell's far face only: the arm lies inside
+    # or behind the torso's front shell, not in it (the joints look for it deeper along the ray).
+    hidden: frozenset = field(default=frozenset())
 
 
 def body_map(sil: Silhouette, where: str = "", choice: dict | None = None) -> BodyMap:
@@ -64,16 +68,18 @@ def body_map(sil: Silhouette, where: str = "", choice: dict | None = None) -> Bo
     walk = _walk(sil, choice.get("crotch", 0))
     crotch_y = walk.path[walk.i_crotch][1]
     evidence = depth_seams(sil)
-    arms, notes, freed = {}, [], set()
+    arms, notes, freed, hidden = {}, [], set(), set()
     for side in SIDES:
         wanted = choice.get(side, 0)
-        for k, (arm, cut_walk, mask, note) in enumerate(_side_arms(sil, walk, evidence, side, crotch_y)):
+        for k, (arm, cut_walk, mask, note, behind) in enumerate(_layered_arms(sil, walk, evidence, side, crotch_y)):
             if k == wanted:
                 arms[side] = arm
                 if mask is not None:
                     sil.mask[...] = mask
                     walk = cut_walk
                     freed.add(side)
+                if behind:
+                    hidden.add(side)
                 if note:
                     notes.append(note)
                 break
@@ -95,7 +101,43 @@ def body_map(sil: Silhouette, where: str = "", choice: dict | None = None) -> Bo
         side_path=walk.side_path,
         notes=tuple(notes),
         freed=frozenset(freed),
+        hidden=frozenset(hidden),
     )
+
+
+def _layered_arms(sil: Silhouette, walk, evidence: np.ndarray, side: str, crotch_y: float):
+    """``_side_arms`` with the seams seen in front, then, less likely, those seen on the first
+    shell's far face too (an arm sunk into the torso or lying behind it, which the front shows as
+    torso: ``depth_seams(face=1)``); each with whether it came from the far face.
+
+    Where the most likely arm in front was cut free along a seam but is shorter than a whole arm
+    (``_arm_end_only``: the forearm of an arm that goes on behind the torso's front), the arms from
+    the far face that reach higher come first.  The same arm found again is no other reading.
+    """
+    front = ((*arm, False) for arm in _side_arms(sil, walk, evidence, side, crotch_y))
+    first = next(front, None)
+    ahead = [] if first is None else [first]
+    if first is not None and first[2] is not None and _arm_end_only(walk.side_path[side], first[0], SIGN[side], crotch_y):
+        ahead = [h for h in _behind(sil, walk, evidence, side, crotch_y) if h[0][0][1] > first[0][0][1]] + ahead
+    seen = set()
+    for reading in itertools.chain(ahead, front, _behind(sil, walk, evidence, side, crotch_y)):
+        key = _arm_key(reading[0], sil.spacing)
+        if key not in seen:
+            seen.add(key)
+            yield reading
+
+
+def _behind(sil: Silhouette, walk, evidence: np.ndarray, side: str, crotch_y: float):
+    """The arms cut free along seams seen in front or on the first shell's far face (the outline's
+    own arms left out: they were offered already)."""
+    behind = evidence | depth_seams(sil, face=1)
+    for arm, cut_walk, mask, note in _side_arms(sil, walk, behind, side, crotch_y):
+        if mask is not None:
+            yield arm, cut_walk, mask, f"{note} (seen behind the torso's front)", True
+
+
+def _arm_key(arm, spacing: float) -> tuple:
+    return tuple(np.rint(np.concatenate(arm) / spacing).astype(int))
 
 
 def _side_arms(sil: Silhouette, walk, evidence: np.ndarray, side: str, crotch_y: float):
