@@ -34,3 +34,34 @@ def test_the_entry_of_a_hidden_arm_is_inside_the_arm_not_the_torso(arm_z):
 def test_a_hidden_entry_outside_every_part_is_none():
     scene = _scene(TORSO)
     assert _hidden_entry(scene, np.array([[0.5, 0.4, 0.0]]), np.array([0.0, -1.0, 0.0])) is None
+
+
+def _rig_variant(shared_assets, name, degrees):
+    from benchmarks import accuracy, common, variants
+    from usd_autorig import pipeline
+    from usd_autorig.read import open_stage
+
+    asset = next(a for a in common.find_assets(shared_assets) if a.name == name)
+    variant = variants.cached_variant(asset, degrees)
+    result = pipeline.rig(open_stage(str(variant.usda)), pipeline.RigOptions(weights=False))
+    return result, accuracy.score_character(variant.joints(), accuracy.predicted_roles(result))
+
+
+@pytest.mark.parametrize("name", ["KayKit_Barbarian", "KayKit_Rogue"])
+def test_arms_lowered_behind_the_torsos_front_are_rigged_inside_the_arms(shared_assets, name):
+    """Lowered 80 degrees, these chibis' arms sink into the torso's shell (only the hands show below
+    it): no seam in front parts them; the far face's seams do, and the chains are followed inside
+    the arms, not in the torso's front (8-10 % of height off in depth there)."""
+    result, score = _rig_variant(shared_assets, name, 80.0)
+    assert any("behind the torso's front" in note for note in result.diagnostics["body_map"])
+    assert score["mean"] <= 4.0, score["errors"]
+    for role in ("l_upperarm", "r_upperarm", "l_elbow", "l_wrist"):
+        assert score["errors"][role] <= 7.5, score["errors"]
+
+
+def test_a_cut_free_arm_the_march_left_at_its_cuff_ends_in_its_own_region(shared_assets):
+    """KenneyMini_male-a lowered 70 degrees: the inward march stops at the cuff over the slab hand;
+    the shoulder is the middle of the arm's region at the seam's top, at the depth of the arm
+    there, not the chain prolonged along the hand's line and depth (9 and 16 % of height off)."""
+    _, score = _rig_variant(shared_assets, "KenneyMini_male-a", 70.0)
+    assert score["errors"]["l_upperarm"] <= 7.5 and score["errors"]["r_upperarm"] <= 7.5, score["errors"]
