@@ -68,11 +68,14 @@ def _arm_chain(scene, sil, bmap, side):
         # An arm cut free along its seam ends at the seam's top, and its own region of the
         # silhouette says where across it: a march stopped short (at a cuff, a sleeve's edge) is
         # joined to the middle of the region's cross-section there, at the middle of the first
-        # shell there (the seam parted that shell from the body; for an arm hidden behind the
-        # torso's front, the entry's depth), not prolonged along the chain's own line and depth:
-        # a mitten or a cuff the march stopped at may reach forward of the upper arm.
+        # shell a march step below it (the seam parted that shell from the body; at the top
+        # itself the cross-section across a tilted arm reaches over the torso's shoulder; for an
+        # arm hidden behind the torso's front, the entry's depth), not prolonged along the chain's
+        # own line and depth: a mitten or a cuff the march stopped at may reach forward of the
+        # upper arm.
         top = _across_center(sil, armpit, tip - armpit, region)
-        depth = entry[2] if side in bmap.hidden else sil.mid_depth(*top)
+        below = _across_center(sil, armpit + STEP * out_dir[:2], tip - armpit, region)
+        depth = entry[2] if side in bmap.hidden else sil.mid_depth(*below)
         points = np.vstack([[top[0], top[1], depth], points])
     points = _extend(points, anchor, out_dir, at_start=True, min_gap=2 * STEP)
     points = _extend(points, tip3, out_dir, at_start=False, min_gap=2 * STEP)
