@@ -107,6 +107,23 @@ def _hidden_entry(scene, tries: np.ndarray, out_dir: np.ndarray):
     one whose fan is narrowest (an arm behind the torso: the torso's own middle is inside too, but
     its fan spans the torso).  Tries in order, the first that has one; None where none does.
     """
+    which, points = layer_middles(scene, tries)
+    inside = _from_inside(scene, points)
+    for n in range(len(tries)):  # a handful of tries, a few fans each
+        mine = np.flatnonzero((which == n) & (inside >= inside[which == n].max(initial=0.0) - _INSIDE_SLACK))
+        best, best_radius = None, np.inf
+        for point in points[mine]:
+            sl = cast_slice(scene, point, out_dir)
+            if sl.hit_share >= _MIN_HIT_SHARE and _roundness(sl.polygon) >= _ROUND and sl.radius < best_radius:
+                best, best_radius = point, sl.radius
+        if best is not None:
+            return best
+    return None
+
+
+def layer_middles(scene, tries: np.ndarray):
+    """Along the frontal ray through each try's (x, y), the middles between each two surfaces it
+    passes (up to ``_LAYERS``), front first: (which try each is of, (k, 3) points)."""
     origin_z = float(np.max(tries[:, 2])) + 1.0
     hits = np.full((len(tries), _LAYERS), np.nan)
     z = np.full(len(tries), origin_z)
@@ -122,18 +139,7 @@ def _hidden_entry(scene, tries: np.ndarray, out_dir: np.ndarray):
             break
     mids = 0.5 * (hits[:, :-1] + hits[:, 1:])
     which, layer = np.nonzero(np.isfinite(mids))
-    points = np.column_stack([tries[which, :2], mids[which, layer]])
-    inside = _from_inside(scene, points)
-    for n in range(len(tries)):  # a handful of tries, a few fans each
-        mine = np.flatnonzero((which == n) & (inside >= inside[which == n].max(initial=0.0) - _INSIDE_SLACK))
-        best, best_radius = None, np.inf
-        for point in points[mine]:
-            sl = cast_slice(scene, point, out_dir)
-            if sl.hit_share >= _MIN_HIT_SHARE and _roundness(sl.polygon) >= _ROUND and sl.radius < best_radius:
-                best, best_radius = point, sl.radius
-        if best is not None:
-            return best
-    return None
+    return which, np.column_stack([tries[which, :2], mids[which, layer]])
 
 
 def _roundness(polygon: np.ndarray) -> float:
