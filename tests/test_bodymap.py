@@ -330,10 +330,11 @@ def test_arms_hanging_straight_down_flush_with_the_legs_are_cut_free(shared_asse
         assert not score["missing"] and score["mean"] <= 10.0, score["errors"]
 
 
-def test_readings_carry_a_stylised_arm_on_above_its_armpit_as_an_alternative(shared_assets, monkeypatch):
+def test_a_seam_carries_a_stylised_arm_on_above_its_outline_armpit(shared_assets, monkeypatch):
     """Quaternius_Goblin with its arms lowered 80 degrees: the outline shows the arms from the elbow
-    (armpits at 0.56 of height); a later reading carries them on along the depth seams to the
-    shoulders (0.65-0.7), the artist's upper-arm joints at 0.69."""
+    (armpits at 0.56 of height); the depth seams along them carry them on to the shoulders (0.65-0.7,
+    the artist's upper-arm joints at 0.69), and that reading comes first; the outline's armpit is
+    the next."""
     from benchmarks import common, variants
     from usd_autorig import pipeline
     from usd_autorig.read import open_stage
@@ -349,8 +350,9 @@ def test_readings_carry_a_stylised_arm_on_above_its_armpit_as_an_alternative(sha
     pipeline.rig(open_stage(str(variants.cached_variant(asset, 80.0).usda)), pipeline.RigOptions(weights=False))
     monkeypatch.undo()
     found = [b for _, b in bodymap.readings(seen["sil"])]
-    assert all(found[0].armpit[s][1] < 0.6 for s in bodymap.SIDES)
-    assert any(all(0.62 < b.armpit[s][1] < 0.72 for s in bodymap.SIDES) for b in found[1:])
+    assert all(0.62 < found[0].armpit[s][1] < 0.72 for s in bodymap.SIDES)
+    assert found[0].freed == {"left", "right"}
+    assert any(all(b.armpit[s][1] < 0.6 for s in bodymap.SIDES) for b in found[1:])
 
 
 def test_hands_reaching_the_floor_beside_short_legs_are_no_feet_and_a_neck_is_no_armpit():

@@ -144,8 +144,9 @@ def _side_arms(sil: Silhouette, walk, evidence: np.ndarray, side: str, crotch_y:
     """The arms one side allows, most likely first, lazily: each (armpit, tip), the walk and the
     mask with its seam cut (None for an arm the outline shows), and a note.
 
-    Where the outline shows an arm whose upper part may lie against the body (``_arm_end_only``),
-    the seams that carry it on above the armpit come first, then the outline's armpits in order;
+    Where the outline shows an arm whose upper part may lie against the body (``_arm_end_only``,
+    or an arm shorter than a realistic one on a stylised body), the seams that carry it on above
+    the armpit come first, then the outline's armpits in order;
     where it shows none, the seams from the side path's turns (the notch under a hand hanging
     free), else from where a depth seam meets the outline (a hand that reaches the floor).
     """
@@ -171,15 +172,18 @@ def _side_arms(sil: Silhouette, walk, evidence: np.ndarray, side: str, crotch_y:
                                                      hanging=not outline_arms):
             yield arm, cut_walk, mask, (f"{side} arm cut free of the body along a depth seam from height "
                                         f"{start[1]:.2f} up to the armpit at {arm[0][1]:.2f}")
-    for k, arm in enumerate(outline_arms):
-        yield arm, walk, None, (f"{side} armpit: the outline's candidate {k + 1} up the side path" if k else None)
     if outline_arms and not tiers and np.linalg.norm(outline_arms[0][1] - outline_arms[0][0]) < _WHOLE_ARM_REALISTIC:
-        # Less likely: an arm shorter than a realistic body's, on a body of stylised proportions,
-        # that goes on above its armpit against the body all the same (a goblin's long arms).
+        # An arm shorter than a realistic body's, on a body of stylised proportions, that a seam
+        # along it carries on above the outline's armpit: the arm lies against the body up there
+        # (a goblin's long arms hanging straight down), and the contact's top is the armpit.  A
+        # true armpit under an arm clear of the body has no seam along the arm above it (the
+        # torso's side there runs across a T-pose arm, and the seam must run along the arm).
         for arm, cut_walk, start, mask in _free_arms(sil, walk, evidence, [[outline_arms[0][0]]], side, crotch_y,
                                                      hanging=False):
             yield arm, cut_walk, mask, (f"{side} arm carried on above the outline's armpit along a depth seam "
                                         f"from height {start[1]:.2f} up to {arm[0][1]:.2f}")
+    for k, arm in enumerate(outline_arms):
+        yield arm, walk, None, (f"{side} armpit: the outline's candidate {k + 1} up the side path" if k else None)
     if outline_arms:
         # Less likely: what the outline shows is no arm (a hat brim wider than the shoulders, a
         # cape's hem) and the arm hangs against the body below it, parted by a seam.
