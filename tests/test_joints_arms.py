@@ -1,0 +1,67 @@
+"""Arm chains' entry points: an arm hidden inside or behind the torso's front shell."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from usd_autorig.joints_arms import _hidden_entry
+from usd_autorig.raycast import RayScene
+
+
+def _scene(*boxes):
+    meshes = [trimesh.creation.box(bounds=np.array(b, float)) for b in boxes]
+    mesh = trimesh.util.concatenate(meshes)
+    return RayScene(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64))
+
+
+TORSO = [[-0.15, 0.30, -0.10], [0.15, 0.60, 0.10]]
+
+
+@pytest.mark.parametrize("arm_z", [(-0.03, 0.03), (-0.165, -0.105)], ids=["sunk into the torso", "behind it"])
+def test_the_entry_of_a_hidden_arm_is_inside_the_arm_not_the_torso(arm_z):
+    arm = [[0.08, 0.20, arm_z[0]], [0.14, 0.58, arm_z[1]]]
+    scene = _scene(TORSO, arm)
+    # The tries carry the torso's front shell's middle, as the silhouette gives it.
+    tries = np.array([[0.11, 0.40, 0.05], [0.11, 0.35, 0.05]])
+    entry = _hidden_entry(scene, tries, np.array([0.0, -1.0, 0.0]))
+    assert entry is not None
+    assert entry[:2] == pytest.approx([0.11, 0.40])
+    assert arm_z[0] < entry[2] < arm_z[1]
+
+
+def test_a_hidden_entry_outside_every_part_is_none():
+    scene = _scene(TORSO)
+    assert _hidden_entry(scene, np.array([[0.5, 0.4, 0.0]]), np.array([0.0, -1.0, 0.0])) is None
+
+
+def _rig_variant(shared_assets, name, degrees):
+    from benchmarks import accuracy, common, variants
+    from usd_autorig import pipeline
+    from usd_autorig.read import open_stage
+
+    asset = next(a for a in common.find_assets(shared_assets) if a.name == name)
+    variant = variants.cached_variant(asset, degrees)
+    result = pipeline.rig(open_stage(str(variant.usda)), pipeline.RigOptions(weights=False))
+    return result, accuracy.score_character(variant.joints(), accuracy.predicted_roles(result))
+
+
+@pytest.mark.parametrize("name", ["KayKit_Barbarian", "KayKit_Rogue"])
+def test_arms_lowered_behind_the_torsos_front_are_rigged_inside_the_arms(shared_assets, name):
+    """Lowered 80 degrees, these chibis' arms sink into the torso's shell (only the hands show below
+    it): no seam in front parts them; the far face's seams do, and the chains are followed inside
+    the arms, not in the torso's front (8-10 % of height off in depth there)."""
+    result, score = _rig_variant(shared_assets, name, 80.0)
+    assert any("behind the torso's front" in note for note in result.diagnostics["body_map"])
+    assert score["mean"] <= 4.0, score["errors"]
+    for role in ("l_upperarm", "r_upperarm", "l_elbow", "l_wrist"):
+        assert score["errors"][role] <= 7.5, score["errors"]
+
+
+def test_a_cut_free_arm_the_march_left_at_its_cuff_ends_in_its_own_region(shared_assets):
+    """KenneyMini_male-a lowered 70 degrees: the inward march stops at the cuff over the slab hand;
+    the shoulder is the middle of the arm's region at the seam's top, at the depth of the arm
+    there, not the chain prolonged along the hand's line and depth (9 and 16 % of height off)."""
+    _, score = _rig_variant(shared_assets, "KenneyMini_male-a", 70.0)
+    assert score["errors"]["l_upperarm"] <= 7.5 and score["errors"]["r_upperarm"] <= 7.5, score["errors"]
