@@ -229,7 +229,8 @@ def joint_offset(original: Path, subdivided: Path) -> tuple[float, str]:
 # ------------------------------------------------------------------------------------ report
 
 _STAGE_SHORT = {"read": "read", "frame": "frame", "ray scene": "scene", "silhouette and body map": "sil+map",
-                "slices and joints": "joints", "weights": "weights", "write": "write"}
+                "slices and joints": "joints", "weights": "weights", "write": "write",
+                "weights' proxy, beside the joints": "(proxy in a thread)"}
 
 
 def _row(name, triangles, m):

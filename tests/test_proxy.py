@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from benchmarks import speed
-from usd_autorig import pipeline, proxy, read, weights
+from usd_autorig import pipeline, proxy, proxy_transfer, read, weights
 from usd_autorig.raycast import RayScene
 
 
@@ -96,10 +96,10 @@ def test_transfer_rows_normalised_and_independent_of_threads(monkeypatch):
     idx = np.stack([rng.permutation(12)[:k] for _ in range(len(reduced.points))]).astype(np.int32)
     val = rng.random((len(reduced.points), k)).astype(np.float32)
     val /= val.sum(axis=1, keepdims=True)
-    monkeypatch.setattr(proxy, "_CHUNK", 1000)
-    monkeypatch.setattr(proxy, "THREADS", 1)
+    monkeypatch.setattr(proxy_transfer, "_CHUNK", 1000)
+    monkeypatch.setattr(proxy_transfer, "THREADS", 1)
     one = proxy.transfer(pts, reduced, idx, val, k)
-    monkeypatch.setattr(proxy, "THREADS", 2)
+    monkeypatch.setattr(proxy_transfer, "THREADS", 2)
     two = proxy.transfer(pts, reduced, idx, val, k)
     assert np.array_equal(one[0], two[0]) and np.array_equal(one[1], two[1])
     assert np.allclose(one[1].sum(axis=1), 1, atol=1e-6)
@@ -193,3 +193,27 @@ def test_hidden_part_far_away_is_weighted_too(cesium, tmp_path, monkeypatch):
     assert np.allclose(dense.weights.weights.sum(axis=1), 1, atol=1e-5)
     offset = np.linalg.norm(dense.skeleton.positions - rig.skeleton.positions, axis=1) / rig.frame.height
     assert offset.max() < 0.02  # a scene clustered this coarsely (15k of 19k) still finds the joints
+
+
+def test_prepared_ahead_in_a_thread_gives_the_same_weights():
+    pts, tri = _sphere(np.zeros(3), 1.0, n=100)
+    assert len(tri) > proxy.PROXY_TRIANGLES
+    scene = RayScene(pts, tri)
+    positions = np.array([[0.0, -0.5, 0.0], [0.0, 0.0, 0.0], [0.0, 0.5, 0.0]])
+    parents = np.array([-1, 0, 1])
+    inline = proxy.compute_weights(pts, tri, positions, parents, scene=scene)
+    ahead = proxy.Ahead(pts, tri, None, True)
+    threaded = proxy.compute_weights(pts, tri, positions, parents, scene=scene, prepared=ahead.result())
+    assert ahead.seconds > 0
+    assert np.array_equal(inline.indices, threaded.indices) and np.array_equal(inline.weights, threaded.weights)
+
+
+def test_an_error_while_preparing_ahead_reaches_the_caller(monkeypatch):
+    def broken(*args, **kwargs):
+        raise ValueError("decimation failed")
+
+    monkeypatch.setattr(proxy, "decimate", broken)
+    pts, tri = _sphere(np.zeros(3), 1.0, n=100)
+    ahead = proxy.Ahead(pts, tri, None, True)
+    with pytest.raises(ValueError, match="decimation failed"):
+        ahead.result()

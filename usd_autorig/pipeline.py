@@ -147,6 +147,12 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     if max(hi[0] - lo[0], hi[2] - lo[2]) > MAX_SPREAD:
         raise NotHumanoidError(f"{where}: not a humanoid: the meshes spread {max(hi[0] - lo[0], hi[2] - lo[2]):.3g} "
                                f"times the height sideways (a standing character spreads at most {MAX_SPREAD:g})")
+    ahead = None
+    if options.weights and given is None and len(character.faces) > proxy.PROXY_TRIANGLES:
+        # Where every face shapes, the scene's clustering is one of the whole mesh: the proxy starts there.
+        whole = clustered and len(used) == len(local) and bool(character.shaping_faces.all())
+        ahead = proxy.Ahead(local, character.faces, character.shaping_faces, True,
+                            proxy.Reduced(work_local, work.faces, work.vertex_map) if whole else None)
     with clock("ray scene"):
         scene = RayScene(work_local, work.faces)
     if given is not None:
@@ -187,12 +193,12 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     skin = None
     if options.weights:
         with clock("weights"):
-            # Where every face shapes, the scene's clustering is one of the whole mesh: the proxy starts there.
-            whole = clustered and len(used) == len(local) and bool(character.shaping_faces.all())
+            prepared = ahead.result() if ahead is not None else None
             skin = proxy.compute_weights(local, character.faces, placement.positions, skel.parents, skel.names,
                                          scene=scene, shaping=character.shaping_faces,
-                                         max_influences=options.max_influences,
-                                         clustered=proxy.Reduced(work_local, work.faces, work.vertex_map) if whole else None)
+                                         max_influences=options.max_influences, prepared=prepared)
+        if ahead is not None:
+            clock.seconds["weights' proxy, beside the joints"] = ahead.seconds
     diagnostics = {
         "frame": fr.describe(),
         "height": fr.height,
