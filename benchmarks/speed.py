@@ -230,7 +230,7 @@ def joint_offset(original: Path, subdivided: Path) -> tuple[float, str]:
 
 _STAGE_SHORT = {"read": "read", "frame": "frame", "ray scene": "scene", "silhouette and body map": "sil+map",
                 "slices and joints": "joints", "weights": "weights", "write": "write",
-                "weights' proxy, beside the joints": "(proxy in a thread)"}
+                "weights' proxy, beside the joints": "(threads: proxy", "orientation, beside the joints": "orientation)"}
 
 
 def _row(name, triangles, m):

@@ -8,6 +8,7 @@ import pytest
 
 from benchmarks import speed
 from usd_autorig import pipeline, proxy, proxy_transfer, read, weights
+from usd_autorig.beside import Beside
 from usd_autorig.raycast import RayScene
 
 
@@ -202,18 +203,8 @@ def test_prepared_ahead_in_a_thread_gives_the_same_weights():
     positions = np.array([[0.0, -0.5, 0.0], [0.0, 0.0, 0.0], [0.0, 0.5, 0.0]])
     parents = np.array([-1, 0, 1])
     inline = proxy.compute_weights(pts, tri, positions, parents, scene=scene)
-    ahead = proxy.Ahead(pts, tri, None, True)
+    ahead = Beside(proxy.prepare, pts, tri, None, True)
     threaded = proxy.compute_weights(pts, tri, positions, parents, scene=scene, prepared=ahead.result())
     assert ahead.seconds > 0
     assert np.array_equal(inline.indices, threaded.indices) and np.array_equal(inline.weights, threaded.weights)
 
-
-def test_an_error_while_preparing_ahead_reaches_the_caller(monkeypatch):
-    def broken(*args, **kwargs):
-        raise ValueError("decimation failed")
-
-    monkeypatch.setattr(proxy, "decimate", broken)
-    pts, tri = _sphere(np.zeros(3), 1.0, n=100)
-    ahead = proxy.Ahead(pts, tri, None, True)
-    with pytest.raises(ValueError, match="decimation failed"):
-        ahead.result()

@@ -11,6 +11,7 @@ import numpy as np
 from pxr import Sdf, Usd
 
 from . import frame, read, skeleton
+from .beside import Beside
 from .errors import AutoRigError, InputError, NotHumanoidError, RigFailure, UsageError
 
 
@@ -151,20 +152,20 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     if options.weights and given is None and len(character.faces) > proxy.PROXY_TRIANGLES:
         # Where every face shapes, the scene's clustering is one of the whole mesh: the proxy starts there.
         whole = clustered and len(used) == len(local) and bool(character.shaping_faces.all())
-        ahead = proxy.Ahead(local, character.faces, character.shaping_faces, True,
-                            proxy.Reduced(work_local, work.faces, work.vertex_map) if whole else None)
+        ahead = Beside(proxy.prepare, local, character.faces, character.shaping_faces, True,
+                       proxy.Reduced(work_local, work.faces, work.vertex_map) if whole else None)
     with clock("ray scene"):
         scene = RayScene(work_local, work.faces)
     if given is not None:
         return _skin_given(character, fr, local, scene, given, options, clock)
+    from . import checks
+
+    # Once per character, beside the silhouette and the joints: every reading's checks and the
+    # confidence read the same parts' volumes.
+    orientation = Beside(checks.face_orientation, scene)
     with clock("silhouette and body map"):
         sil = silhouette.frontal_silhouette(scene, lo, hi)
     attempt: dict = {}  # the reading being tried, for the debug images
-    from . import checks
-
-    with clock("checks"):
-        # Once per character: every reading's checks and the confidence read the same parts' volumes.
-        orientation = checks.face_orientation(scene)
     try:
         cut, bmap, placement, verdict, tried = _first_passing_reading(scene, sil, where, clock, attempt, orientation)
     except NotHumanoidError as exc:
@@ -182,7 +183,7 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
             preview.debug_images(options.debug_dir, sil, attempt.get("cut", sil), attempt.get("bmap"),
                                  attempt.get("placement"), local, shaping)
     with clock("confidence"):
-        sure = confidence.joint_confidence(placement.positions, scene, bmap, placement, verdict, tried, orientation)
+        sure = confidence.joint_confidence(placement.positions, scene, bmap, placement, verdict, tried, orientation.result())
     if options.min_confidence is not None:
         name, value = sure.weakest()
         if value < options.min_confidence:
@@ -199,6 +200,7 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
                                          max_influences=options.max_influences, prepared=prepared)
         if ahead is not None:
             clock.seconds["weights' proxy, beside the joints"] = ahead.seconds
+    clock.seconds["orientation, beside the joints"] = orientation.seconds
     diagnostics = {
         "frame": fr.describe(),
         "height": fr.height,
@@ -254,7 +256,7 @@ def _first_passing_reading(scene, sil, where, clock, attempt, orientation):
             first_error = first_error or type(exc)(f"{where}: {exc}")
             continue
         with clock("checks"):
-            verdict = checks.check_skeleton(placement.positions, scene, cut, bmap, joints.arm_region, orientation)
+            verdict = checks.check_skeleton(placement.positions, scene, cut, bmap, joints.arm_region, orientation.result())
         bad = checks.failed(verdict)
         if not bad:
             attempt.update(cut=cut, bmap=bmap, placement=placement)

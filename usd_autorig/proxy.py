@@ -200,37 +200,6 @@ def prepare(vertices, faces, shaping=None, with_scene: bool = True, clustered: R
     return Prepared(proxy, proxy_scene, row, bary)
 
 
-class Ahead:
-    """:func:`prepare` running in a thread of its own from the moment the mesh is in the normalised
-    frame: the joints' stages (mostly many small ray casts and Python) and the proxy's (large numpy
-    passes, which let go of the GIL) then share the two cores.  A daemon thread: a character refused
-    before its weights does not wait for it."""
-
-    def __init__(self, *args, **kwargs):
-        import threading
-
-        self.seconds = 0.0  # how long prepare ran in its thread
-        self._result = self._error = None
-        self._thread = threading.Thread(target=self._run, args=args, kwargs=kwargs, daemon=True)
-        self._thread.start()
-
-    def _run(self, *args, **kwargs):
-        import time
-
-        start = time.perf_counter()
-        try:
-            self._result = prepare(*args, **kwargs)
-        except BaseException as exc:  # raised where the result is asked for
-            self._error = exc
-        self.seconds = time.perf_counter() - start
-
-    def result(self) -> Prepared | None:
-        self._thread.join()
-        if self._error is not None:
-            raise self._error
-        return self._result
-
-
 def compute_weights(vertices, faces, positions, parents, names=None, scene=None, shaping=None,
                     max_influences: int = 4, clustered: Reduced | None = None, prepared: Prepared | None = None,
                     **method):
