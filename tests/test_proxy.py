@@ -157,9 +157,9 @@ def test_subdivided_character_keeps_its_joints(cesium, tmp_path):
 @pytest.mark.shared
 def test_clustered_scene_keeps_the_joints(cesium, tmp_path, monkeypatch):
     """Subdivided 36x (168k triangles) with the scene clustered to 150k: cells coarser than the 250k
-    of a real run at 1M triangles and more.  (At 100k, cells of about 0.4 % of the height, the Hips
-    moved 0.52 % once they sat at the femoral head, read from the crotch and thighs: the joint most
-    sensitive to the cell size.)"""
+    of a real run at 1M triangles and more.  The joints are placed on the surface itself and the
+    frame measured on it, so they do not move at all: when they were placed on the clustering the
+    Hips moved 0.5 % (the crotch half a pixel), and with the frame measured on it a hand 0.6 %."""
     _, rig, points, tri, up, mpu = cesium
     dense_points, dense_tri = speed.subdivide(points, tri, 6)
     path = tmp_path / "cesium_x36.usdc"
@@ -167,7 +167,7 @@ def test_clustered_scene_keeps_the_joints(cesium, tmp_path, monkeypatch):
     monkeypatch.setattr(proxy, "SCENE_TRIANGLES", 150_000)
     dense = pipeline.rig(read.open_stage(str(path)), pipeline.RigOptions(weights=False))
     offset = np.linalg.norm(dense.skeleton.positions - rig.skeleton.positions, axis=1) / rig.frame.height
-    assert offset.max() < 0.005, dict(zip(rig.skeleton.names, np.round(offset * 100, 3)))
+    assert offset.max() < 0.0005, dict(zip(rig.skeleton.names, np.round(offset * 100, 3)))
 
 
 @pytest.mark.shared

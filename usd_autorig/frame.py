@@ -86,6 +86,7 @@ def detect_frame(
     up: np.ndarray | None = None,
     forward: np.ndarray | None = None,
     where: str = "",
+    surface: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Frame:
     """Find the character's frame.
 
@@ -93,22 +94,36 @@ def detect_frame(
     the surface (the arm span, the shoulders); forward is perpendicular to it, its sign read from the
     feet (toes reach further ahead of the shins than heels behind them), the file's convention
     breaking a tie.  A given ``forward`` is only projected to the horizontal plane.
+
+    ``surface``: where (vertices, faces) is a clustering of the character's surface, that surface
+    itself (points, faces).  The height, the floor, the centre and the axes, which place every later
+    stage, are then measured on it: a clustering's points fall short of the soles and the top of the
+    head and its triangles cut corners, which moved the frame by 0.01 % of the height on a
+    subdivided character, enough to flip pixels of the silhouette and move its hips and a hand by
+    0.5-0.6 %.  The facing cues, which weld and label parts but only choose a sign, are read on
+    the clustering.
     """
     up_vec = AXES[up_axis.upper()].copy() if up is None else np.asarray(up, dtype=np.float64)
     up_vec = up_vec / np.linalg.norm(up_vec)
+    e1, e2 = _plane_basis(up_vec)
     centroids, areas, samples = _surface_samples(vertices, faces)
     heights = centroids @ up_vec
-    # The extent comes from the vertices themselves: centroids fall short of the soles and the top.
-    in_face = np.zeros(len(vertices), dtype=bool)
-    in_face[faces.ravel()] = True  # (np.unique would sort every corner of millions of faces)
-    vertex_heights = vertices[in_face] @ up_vec
+    if surface is None:
+        # The extent comes from the vertices themselves: centroids fall short of the soles and the top.
+        in_face = np.zeros(len(vertices), dtype=bool)
+        in_face[faces.ravel()] = True  # (np.unique would sort every corner of millions of faces)
+        vertex_heights = vertices[in_face] @ up_vec
+        horizontal = centroids - np.outer(heights, up_vec)
+        center = np.average(horizontal, axis=0, weights=areas)
+        flat = np.stack([(horizontal - center) @ e1, (horizontal - center) @ e2], axis=1)
+        spread = lambda: np.cov(flat.T, aweights=areas)  # noqa: E731  (only when forward is not given)
+    else:
+        vertex_heights, center, cov = _moments(*surface, up_vec, e1, e2)
+        spread = lambda: cov  # noqa: E731
     low, high = float(vertex_heights.min()), float(vertex_heights.max())
     height = high - low
     if not np.isfinite(height) or height <= 0:
         raise InputError(f"{where}: the mesh has no extent along up")
-
-    horizontal = centroids - np.outer(heights, up_vec)
-    center = np.average(horizontal, axis=0, weights=areas)
 
     if forward is not None:
         fwd = np.asarray(forward, dtype=np.float64)
@@ -118,10 +133,7 @@ def detect_frame(
         fwd /= np.linalg.norm(fwd)
         source = "given"
     else:
-        e1, e2 = _plane_basis(up_vec)
-        flat = np.stack([(horizontal - center) @ e1, (horizontal - center) @ e2], axis=1)
-        cov = np.cov(flat.T, aweights=areas)
-        evals, evecs = np.linalg.eigh(cov)
+        evals, evecs = np.linalg.eigh(spread())
         side = evecs[:, 1]  # largest spread: the left-right axis
         side_world = side[0] * e1 + side[1] * e2
         fwd = np.cross(side_world, up_vec)
@@ -169,6 +181,32 @@ def _surface_samples(vertices, faces):
     _, centroids, areas = samples
     keep = areas > 0
     return centroids[keep], areas[keep], samples
+
+
+def _moments(points, faces, up, e1, e2, chunk: int = 1 << 20):
+    """On a surface of millions of triangles: the heights of its points in faces, and the
+    area-weighted mean of its face centroids across ``up`` with their covariance in the (e1, e2)
+    plane (as detect_frame takes them on a small surface), summed a chunk of faces at a time so that
+    no (faces, 3, 3) array is ever made."""
+    points = np.asarray(points, dtype=np.float64)
+    in_face = np.zeros(len(points), dtype=bool)
+    in_face[faces.ravel()] = True
+    total, first, second = 0.0, np.zeros(3), np.zeros((3, 3))
+    for lo in range(0, len(faces), chunk):
+        f = faces[lo:lo + chunk]
+        a, b, c = points[f[:, 0]], points[f[:, 1]], points[f[:, 2]]
+        area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+        centroid = (a + b + c) / 3.0
+        horizontal = centroid - np.outer(centroid @ up, up)
+        total += float(area.sum())
+        first += area @ horizontal
+        second += (horizontal * area[:, None]).T @ horizontal
+    if total <= 0:
+        return points[in_face] @ up, np.zeros(3), np.eye(2)
+    center = first / total
+    basis = np.stack([e1, e2], axis=1)  # (3, 2)
+    cov = basis.T @ (second / total - np.outer(center, center)) @ basis
+    return points[in_face] @ up, center, cov
 
 
 def _plane_basis(normal):

@@ -137,14 +137,17 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
         work = proxy.cluster(character.vertices[used], remap[shaping], proxy.SCENE_TRIANGLES)
     clustered = len(shaping) > proxy.SCENE_TRIANGLES
     with clock("frame"):
-        fr = frame.detect_frame(work.points, work.faces, character.up_axis, up=up, forward=fwd, where=where)
+        # Measured on the surface itself, the facing cues read on the clustering (see detect_frame).
+        fr = frame.detect_frame(work.points, work.faces, character.up_axis, up=up, forward=fwd, where=where,
+                                surface=(character.vertices[used], remap[shaping]) if clustered else None)
     metres = fr.height * character.meters_per_unit
     if not MIN_HEIGHT_M <= metres <= MAX_HEIGHT_M:
         raise InputError(f"{where}: the character is {metres:.3g} m tall (metersPerUnit {character.meters_per_unit:g}); "
                          "outside 1 mm .. 10 km the file's units must be wrong")
     local = fr.to_local(character.vertices)
-    work_local = fr.to_local(work.points) if clustered else local[used]
-    lo, hi = work_local.min(axis=0), work_local.max(axis=0)
+    shape_local = local[used]
+    work_local = fr.to_local(work.points) if clustered else shape_local
+    lo, hi = shape_local.min(axis=0), shape_local.max(axis=0)
     if max(hi[0] - lo[0], hi[2] - lo[2]) > MAX_SPREAD:
         raise NotHumanoidError(f"{where}: not a humanoid: the meshes spread {max(hi[0] - lo[0], hi[2] - lo[2]):.3g} "
                                f"times the height sideways (a standing character spreads at most {MAX_SPREAD:g})")
@@ -155,7 +158,11 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
         ahead = Beside(proxy.prepare, local, character.faces, character.shaping_faces, True,
                        proxy.Reduced(work_local, work.faces, work.vertex_map) if whole else None)
     with clock("ray scene"):
+        # The silhouette and the slices, which place the joints, cast on the surface itself (a
+        # clustered one moved the crotch by half a pixel and the hips by 0.5 % of the height); the
+        # checks, the confidence and the parts' orientation, which only judge them, on the clustering.
         scene = RayScene(work_local, work.faces)
+        shape_scene = RayScene(shape_local, remap[shaping]) if clustered else scene
     if given is not None:
         return _skin_given(character, fr, local, scene, given, options, clock)
     from . import checks
@@ -164,10 +171,10 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     # confidence read the same parts' volumes.
     orientation = Beside(checks.face_orientation, scene)
     with clock("silhouette and body map"):
-        sil = silhouette.frontal_silhouette(scene, lo, hi)
+        sil = silhouette.frontal_silhouette(shape_scene, lo, hi)
     attempt: dict = {}  # the reading being tried, for the debug images
     try:
-        cut, bmap, placement, verdict, tried = _first_passing_reading(scene, sil, where, clock, attempt, orientation)
+        cut, bmap, placement, verdict, tried = _first_passing_reading(scene, shape_scene, sil, where, clock, attempt, orientation)
     except NotHumanoidError as exc:
         if "placement" in attempt:
             # What would have been written, for a benchmark to tell a refused wrong rig from a
@@ -221,13 +228,14 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
 MAX_READINGS = 6
 
 
-def _first_passing_reading(scene, sil, where, clock, attempt, orientation):
+def _first_passing_reading(scene, shape_scene, sil, where, clock, attempt, orientation):
     """The first reading of the body map whose skeleton passes every check.
 
     Returns ``(cut, body_map, placement, checks, readings_tried)``.  A reading the joints cannot
     follow, or whose skeleton fails a check, gives way to the next; when none passes the character
     is refused naming what the first reading lacked (the most likely reading's reason is the one a
     user can act on).  ``attempt`` is filled with the first reading's stages as they are made.
+    The joints are placed on ``shape_scene``, the checks judge them on ``scene`` (see _rig_character).
     """
     from . import bodymap, checks, joints
 
@@ -249,7 +257,7 @@ def _first_passing_reading(scene, sil, where, clock, attempt, orientation):
             attempt.update(cut=cut, bmap=bmap)
         try:
             with clock("slices and joints"):
-                placement = joints.place_joints(scene, cut, bmap)
+                placement = joints.place_joints(shape_scene, cut, bmap)
             if tried == 1:
                 attempt["placement"] = placement
         except AutoRigError as exc:
