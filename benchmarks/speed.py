@@ -228,7 +228,7 @@ def joint_offset(original: Path, subdivided: Path) -> tuple[float, str]:
 
 # ------------------------------------------------------------------------------------ report
 
-_STAGE_SHORT = {"read": "read", "frame": "frame", "ray scene": "scene", "silhouette and body map": "sil+map",
+_STAGE_SHORT = {"read": "read", "clustering": "cluster", "frame": "frame", "ray scene": "scene", "silhouette and body map": "sil+map",
                 "slices and joints": "joints", "weights": "weights", "write": "write",
                 "weights' proxy, beside the joints": "(threads: proxy", "orientation, beside the joints": "orientation)"}
 

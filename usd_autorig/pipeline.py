@@ -131,9 +131,10 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     used = np.flatnonzero(in_shaping)
     remap = np.full(len(in_shaping), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
-    with clock("ray scene"):
-        # Past a scan's density the surface is clustered to a bounded size (proxy.SCENE_TRIANGLES):
-        # the frame's sums and the Embree scene then cost the same at 300k triangles as at 3M.
+    with clock("clustering"):
+        # Past a scan's density the surface is clustered to a bounded size (proxy.SCENE_TRIANGLES)
+        # for what costs more than linear time and only needs the shape roughly: the frame's
+        # facing cues, which weld and label parts, and the start of the weights' proxy.
         work = proxy.cluster(character.vertices[used], remap[shaping], proxy.SCENE_TRIANGLES)
     clustered = len(shaping) > proxy.SCENE_TRIANGLES
     with clock("frame"):
@@ -146,7 +147,6 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
                          "outside 1 mm .. 10 km the file's units must be wrong")
     local = fr.to_local(character.vertices)
     shape_local = local[used]
-    work_local = fr.to_local(work.points) if clustered else shape_local
     lo, hi = shape_local.min(axis=0), shape_local.max(axis=0)
     if max(hi[0] - lo[0], hi[2] - lo[2]) > MAX_SPREAD:
         raise NotHumanoidError(f"{where}: not a humanoid: the meshes spread {max(hi[0] - lo[0], hi[2] - lo[2]):.3g} "
@@ -156,13 +156,11 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
         # Where every face shapes, the scene's clustering is one of the whole mesh: the proxy starts there.
         whole = clustered and len(used) == len(local) and bool(character.shaping_faces.all())
         ahead = Beside(proxy.prepare, local, character.faces, character.shaping_faces, True,
-                       proxy.Reduced(work_local, work.faces, work.vertex_map) if whole else None)
+                       proxy.Reduced(fr.to_local(work.points), work.faces, work.vertex_map) if whole else None)
     with clock("ray scene"):
-        # The silhouette and the slices, which place the joints, cast on the surface itself (a
-        # clustered one moved the crotch by half a pixel and the hips by 0.5 % of the height); the
-        # checks, the confidence and the parts' orientation, which only judge them, on the clustering.
-        scene = RayScene(work_local, work.faces)
-        shape_scene = RayScene(shape_local, remap[shaping]) if clustered else scene
+        # One scene of the shaping surface as it is, for every cast: the joints placed on a
+        # clustered one moved (the crotch by half a pixel, the hips by 0.5 % of the height).
+        scene = RayScene(shape_local, remap[shaping])
     if given is not None:
         return _skin_given(character, fr, local, scene, given, options, clock)
     from . import checks
@@ -171,10 +169,10 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     # confidence read the same parts' volumes.
     orientation = Beside(checks.face_orientation, scene)
     with clock("silhouette and body map"):
-        sil = silhouette.frontal_silhouette(shape_scene, lo, hi)
+        sil = silhouette.frontal_silhouette(scene, lo, hi)
     attempt: dict = {}  # the reading being tried, for the debug images
     try:
-        cut, bmap, placement, verdict, tried = _first_passing_reading(scene, shape_scene, sil, where, clock, attempt, orientation)
+        cut, bmap, placement, verdict, tried = _first_passing_reading(scene, sil, where, clock, attempt, orientation)
     except NotHumanoidError as exc:
         if "placement" in attempt:
             # What would have been written, for a benchmark to tell a refused wrong rig from a
@@ -228,14 +226,13 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
 MAX_READINGS = 6
 
 
-def _first_passing_reading(scene, shape_scene, sil, where, clock, attempt, orientation):
+def _first_passing_reading(scene, sil, where, clock, attempt, orientation):
     """The first reading of the body map whose skeleton passes every check.
 
     Returns ``(cut, body_map, placement, checks, readings_tried)``.  A reading the joints cannot
     follow, or whose skeleton fails a check, gives way to the next; when none passes the character
     is refused naming what the first reading lacked (the most likely reading's reason is the one a
     user can act on).  ``attempt`` is filled with the first reading's stages as they are made.
-    The joints are placed on ``shape_scene``, the checks judge them on ``scene`` (see _rig_character).
     """
     from . import bodymap, checks, joints
 
@@ -257,7 +254,7 @@ def _first_passing_reading(scene, shape_scene, sil, where, clock, attempt, orien
             attempt.update(cut=cut, bmap=bmap)
         try:
             with clock("slices and joints"):
-                placement = joints.place_joints(shape_scene, cut, bmap)
+                placement = joints.place_joints(scene, cut, bmap)
             if tried == 1:
                 attempt["placement"] = placement
         except AutoRigError as exc:
