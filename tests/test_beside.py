@@ -33,3 +33,10 @@ def test_the_thread_is_a_daemon_so_a_refused_character_does_not_wait_for_it():
     assert job._thread.daemon and job._thread.is_alive()
     release.set()
     assert job.result() is True
+
+
+def test_inline_runs_at_once_in_the_calling_thread():
+    seen = []
+    job = Beside.inline(lambda: seen.append(threading.current_thread()) or 7)
+    assert seen == [threading.current_thread()]
+    assert job.result() == 7

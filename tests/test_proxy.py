@@ -208,3 +208,18 @@ def test_prepared_ahead_in_a_thread_gives_the_same_weights():
     assert ahead.seconds > 0
     assert np.array_equal(inline.indices, threaded.indices) and np.array_equal(inline.weights, threaded.weights)
 
+
+
+def test_part_orientation_from_the_clusterings_shells_matches_the_welded_one():
+    from usd_autorig import inside
+
+    a, ta = _sphere(np.zeros(3), 1.0, n=50)
+    b, tb = _sphere(np.array([3.0, 0.0, 0.0]), 0.5, n=50)
+    pts = np.concatenate([a, b])
+    tri = np.concatenate([ta, tb[:, ::-1] + len(a)])  # the second part modelled inside out
+    reduced = proxy.cluster(pts, tri, len(tri) // 4)
+    assert reduced.shell is not None and reduced.shell.max() == 1
+    scene = RayScene(pts, tri)
+    got = proxy.part_orientation(scene, reduced.shell)
+    assert np.array_equal(got, inside.face_orientation(scene))
+    assert (got[: len(ta)] == 1).all() and (got[len(ta):] == -1).all()

@@ -17,11 +17,20 @@ class Beside:
     the result is needed does not wait for it); :meth:`result` waits for it and returns it, or
     raises what it raised."""
 
-    def __init__(self, function, *args, **kwargs):
+    def __init__(self, function, *args, _inline: bool = False, **kwargs):
         self.seconds = 0.0  # how long the function ran in its thread
         self._result = self._error = None
         self._thread = threading.Thread(target=self._run, args=(function, args, kwargs), daemon=True)
-        self._thread.start()
+        if _inline:
+            self._run(function, args, kwargs)
+        else:
+            self._thread.start()
+
+    @classmethod
+    def inline(cls, function, *args, **kwargs) -> "Beside":
+        """The same, run at once in the calling thread: for work too short to be worth a thread, or
+        that would wait in one for the GIL (Embree's scene commit and casts hold it)."""
+        return cls(function, *args, _inline=True, **kwargs)
 
     def _run(self, function, args, kwargs):
         start = time.perf_counter()
@@ -32,7 +41,8 @@ class Beside:
         self.seconds = time.perf_counter() - start
 
     def result(self):
-        self._thread.join()
+        if self._thread.is_alive():
+            self._thread.join()
         if self._error is not None:
             raise self._error
         return self._result

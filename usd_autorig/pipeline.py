@@ -167,7 +167,11 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
 
     # Once per character, beside the silhouette and the joints: every reading's checks and the
     # confidence read the same parts' volumes.
-    orientation = Beside(checks.face_orientation, scene)
+    with clock("checks"):
+        # The clustering's shells make it one linear pass: at once, where a thread would wait for
+        # the GIL that Embree's commit and casts hold.
+        orientation = (Beside.inline(proxy.part_orientation, scene, work.shell) if clustered
+                       else Beside(checks.face_orientation, scene))
     with clock("silhouette and body map"):
         sil = silhouette.frontal_silhouette(scene, lo, hi)
     attempt: dict = {}  # the reading being tried, for the debug images
@@ -205,7 +209,8 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
                                          max_influences=options.max_influences, prepared=prepared)
         if ahead is not None:
             clock.seconds["weights' proxy, beside the joints"] = ahead.seconds
-    clock.seconds["orientation, beside the joints"] = orientation.seconds
+    if not clustered:
+        clock.seconds["orientation, beside the joints"] = orientation.seconds
     diagnostics = {
         "frame": fr.describe(),
         "height": fr.height,

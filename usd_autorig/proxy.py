@@ -40,6 +40,7 @@ class Reduced:
     points: np.ndarray  # (P, 3) float64
     faces: np.ndarray  # (F, 3) int64 into points
     vertex_map: np.ndarray  # (N,) int64: the reduced point each input point went into
+    shell: np.ndarray | None = None  # (N,) each input point's shell (:func:`shells`), where it was computed
 
 
 def cluster(vertices: np.ndarray, faces: np.ndarray, max_triangles: int) -> Reduced:
@@ -99,7 +100,21 @@ def cluster(vertices: np.ndarray, faces: np.ndarray, max_triangles: int) -> Redu
     else:  # n^3 would overflow int64
         _, first = np.unique(corners, axis=0, return_index=True)
     tri = tri[np.sort(first)]
-    return Reduced(points, tri, vertex_map)
+    return Reduced(points, tri, vertex_map, shell)
+
+
+def part_orientation(scene, shell: np.ndarray) -> np.ndarray:
+    """``inside.face_orientation`` of a scene over the clustered surface's input, its parts the
+    shells the clustering found (``Reduced.shell``; points at one place joined at 2^-20 of the extent,
+    where face_orientation joins them at 1e-6 of the height) instead of welding and labelling
+    millions of triangles again (6 s at 3M): +1 for each triangle whose part encloses a positive
+    volume, else -1."""
+    v = scene.vertices - scene.vertices.mean(axis=0)
+    g = scene.faces
+    vol = np.einsum("ij,ij->i", v[g[:, 0]], np.cross(v[g[:, 1]], v[g[:, 2]]))
+    part = shell[g[:, 0]]
+    per_part = np.bincount(part, weights=vol, minlength=int(shell.max()) + 1)
+    return np.where(per_part[part] >= 0, 1.0, -1.0)
 
 
 def shells(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
