@@ -57,6 +57,9 @@ _WELD = 1e-6
 # timings where the parent reads them.  Nothing is imported before main() that main would not import.
 _CHILD = r"""
 import json, os, sys
+# This checkout, whatever the working folder: `python -c` puts the working folder first on the path,
+# and a checkout there (or an editable install's) would be timed instead.
+sys.path.insert(0, os.environ["USD_AUTORIG_SPEED_REPO"])
 import usd_autorig.pipeline as pipeline
 _rig_file = pipeline.rig_file
 def rig_file(*args, **kwargs):
@@ -176,7 +179,7 @@ def run_once(path: Path, out_dir: Path) -> dict:
     timings_file = out_dir / "timings.json"
     if timings_file.exists():
         timings_file.unlink()
-    env = dict(os.environ, USD_AUTORIG_SPEED_TIMINGS=str(timings_file))
+    env = dict(os.environ, USD_AUTORIG_SPEED_TIMINGS=str(timings_file), USD_AUTORIG_SPEED_REPO=str(REPO))
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
     if not os.environ.get("USD_AUTORIG_SPEED_NO_BYTECODE"):
         # An installed package runs from compiled bytecode (pip compiles it); a source checkout run

@@ -41,3 +41,21 @@ def test_growth_exponent():
     fit, ends = speed.growth_exponent([(n, 2e-6 * n ** 0.9) for n in [100_000] + sizes])
     assert np.isclose(fit, 0.9) and np.isclose(ends, 0.9)
     assert speed.growth_exponent([(100_000, 1.0), (300_000, 2.0)]) == (None, None)
+
+
+def test_the_child_times_this_checkout_whatever_the_working_folder(tmp_path, monkeypatch):
+    """A checkout of usd_autorig in the working folder must not be timed in this one's place."""
+    import subprocess
+    import sys
+
+    from benchmarks import speed
+
+    decoy = tmp_path / "usd_autorig"
+    decoy.mkdir()
+    (decoy / "__init__.py").write_text("raise SystemExit('the decoy was imported')\n")
+    child = speed._CHILD.replace("from usd_autorig.cli import main\nsys.exit(main(sys.argv[1:]))",
+                                 "print(pipeline.__file__)")
+    env = dict(__import__("os").environ, USD_AUTORIG_SPEED_REPO=str(speed.REPO))
+    out = subprocess.run([sys.executable, "-c", child], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().startswith(str(speed.REPO))
