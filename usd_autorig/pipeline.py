@@ -151,12 +151,16 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     if max(hi[0] - lo[0], hi[2] - lo[2]) > MAX_SPREAD:
         raise NotHumanoidError(f"{where}: not a humanoid: the meshes spread {max(hi[0] - lo[0], hi[2] - lo[2]):.3g} "
                                f"times the height sideways (a standing character spreads at most {MAX_SPREAD:g})")
-    ahead = None
+    ahead = whole = None
     if options.weights and given is None and len(character.faces) > proxy.PROXY_TRIANGLES:
-        # Where every face shapes, the scene's clustering is one of the whole mesh: the proxy starts there.
-        whole = clustered and len(used) == len(local) and bool(character.shaping_faces.all())
-        ahead = Beside(proxy.prepare, local, character.faces, character.shaping_faces, True,
-                       proxy.Reduced(fr.to_local(work.points), work.faces, work.vertex_map) if whole else None)
+        if not clustered:
+            # The weights' proxy made in a thread beside the joints.  Not for a clustered character:
+            # there its passes over millions of points fought the main line for the GIL (1.05M: 7-11 %
+            # slower at load 3, 2.92M: 7 %); it is made in the weights' stage.
+            ahead = Beside(proxy.prepare, local, character.faces, character.shaping_faces, True)
+        elif len(used) == len(local) and bool(character.shaping_faces.all()):
+            # Every face shapes: the clustering is one of the whole mesh, and the proxy starts there.
+            whole = proxy.Reduced(fr.to_local(work.points), work.faces, work.vertex_map)
     with clock("ray scene"):
         # One scene of the shaping surface as it is, for every cast: the joints placed on a
         # clustered one moved (the crotch by half a pixel, the hips by 0.5 % of the height).
@@ -206,7 +210,7 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
             prepared = ahead.result() if ahead is not None else None
             skin = proxy.compute_weights(local, character.faces, placement.positions, skel.parents, skel.names,
                                          scene=scene, shaping=character.shaping_faces,
-                                         max_influences=options.max_influences, prepared=prepared)
+                                         max_influences=options.max_influences, prepared=prepared, clustered=whole)
         if ahead is not None:
             clock.seconds["weights' proxy, beside the joints"] = ahead.seconds
     if not clustered:
