@@ -57,6 +57,9 @@ _WELD = 1e-6
 # timings where the parent reads them.  Nothing is imported before main() that main would not import.
 _CHILD = r"""
 import json, os, sys
+# This checkout, whatever the working folder: `python -c` puts the working folder first on the path,
+# and a checkout there (or an editable install's) would be timed instead.
+sys.path.insert(0, os.environ["USD_AUTORIG_SPEED_REPO"])
 import usd_autorig.pipeline as pipeline
 _rig_file = pipeline.rig_file
 def rig_file(*args, **kwargs):
@@ -176,7 +179,7 @@ def run_once(path: Path, out_dir: Path) -> dict:
     timings_file = out_dir / "timings.json"
     if timings_file.exists():
         timings_file.unlink()
-    env = dict(os.environ, USD_AUTORIG_SPEED_TIMINGS=str(timings_file))
+    env = dict(os.environ, USD_AUTORIG_SPEED_TIMINGS=str(timings_file), USD_AUTORIG_SPEED_REPO=str(REPO))
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
     if not os.environ.get("USD_AUTORIG_SPEED_NO_BYTECODE"):
         # An installed package runs from compiled bytecode (pip compiles it); a source checkout run
@@ -228,8 +231,9 @@ def joint_offset(original: Path, subdivided: Path) -> tuple[float, str]:
 
 # ------------------------------------------------------------------------------------ report
 
-_STAGE_SHORT = {"read": "read", "frame": "frame", "ray scene": "scene", "silhouette and body map": "sil+map",
-                "slices and joints": "joints", "weights": "weights", "write": "write"}
+_STAGE_SHORT = {"read": "read", "clustering": "cluster", "frame": "frame", "ray scene": "scene", "silhouette and body map": "sil+map",
+                "slices and joints": "joints", "weights": "weights", "write": "write",
+                "weights' proxy, beside the joints": "(threads: proxy", "orientation, beside the joints": "orientation)"}
 
 
 def _row(name, triangles, m):

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from benchmarks import speed
-from usd_autorig import pipeline, proxy, read, weights
+from usd_autorig import pipeline, proxy, proxy_transfer, read, weights
+from usd_autorig.beside import Beside
 from usd_autorig.raycast import RayScene
 
 
@@ -96,10 +97,10 @@ def test_transfer_rows_normalised_and_independent_of_threads(monkeypatch):
     idx = np.stack([rng.permutation(12)[:k] for _ in range(len(reduced.points))]).astype(np.int32)
     val = rng.random((len(reduced.points), k)).astype(np.float32)
     val /= val.sum(axis=1, keepdims=True)
-    monkeypatch.setattr(proxy, "_CHUNK", 1000)
-    monkeypatch.setattr(proxy, "THREADS", 1)
+    monkeypatch.setattr(proxy_transfer, "_CHUNK", 1000)
+    monkeypatch.setattr(proxy_transfer, "THREADS", 1)
     one = proxy.transfer(pts, reduced, idx, val, k)
-    monkeypatch.setattr(proxy, "THREADS", 2)
+    monkeypatch.setattr(proxy_transfer, "THREADS", 2)
     two = proxy.transfer(pts, reduced, idx, val, k)
     assert np.array_equal(one[0], two[0]) and np.array_equal(one[1], two[1])
     assert np.allclose(one[1].sum(axis=1), 1, atol=1e-6)
@@ -156,9 +157,9 @@ def test_subdivided_character_keeps_its_joints(cesium, tmp_path):
 @pytest.mark.shared
 def test_clustered_scene_keeps_the_joints(cesium, tmp_path, monkeypatch):
     """Subdivided 36x (168k triangles) with the scene clustered to 150k: cells coarser than the 250k
-    of a real run at 1M triangles and more.  (At 100k, cells of about 0.4 % of the height, the Hips
-    moved 0.52 % once they sat at the femoral head, read from the crotch and thighs: the joint most
-    sensitive to the cell size.)"""
+    of a real run at 1M triangles and more.  The joints are placed on the surface itself and the
+    frame measured on it, so they do not move at all: when they were placed on the clustering the
+    Hips moved 0.5 % (the crotch half a pixel), and with the frame measured on it a hand 0.6 %."""
     _, rig, points, tri, up, mpu = cesium
     dense_points, dense_tri = speed.subdivide(points, tri, 6)
     path = tmp_path / "cesium_x36.usdc"
@@ -166,7 +167,7 @@ def test_clustered_scene_keeps_the_joints(cesium, tmp_path, monkeypatch):
     monkeypatch.setattr(proxy, "SCENE_TRIANGLES", 150_000)
     dense = pipeline.rig(read.open_stage(str(path)), pipeline.RigOptions(weights=False))
     offset = np.linalg.norm(dense.skeleton.positions - rig.skeleton.positions, axis=1) / rig.frame.height
-    assert offset.max() < 0.005, dict(zip(rig.skeleton.names, np.round(offset * 100, 3)))
+    assert offset.max() < 0.0005, dict(zip(rig.skeleton.names, np.round(offset * 100, 3)))
 
 
 @pytest.mark.shared
@@ -193,3 +194,32 @@ def test_hidden_part_far_away_is_weighted_too(cesium, tmp_path, monkeypatch):
     assert np.allclose(dense.weights.weights.sum(axis=1), 1, atol=1e-5)
     offset = np.linalg.norm(dense.skeleton.positions - rig.skeleton.positions, axis=1) / rig.frame.height
     assert offset.max() < 0.02  # a scene clustered this coarsely (15k of 19k) still finds the joints
+
+
+def test_prepared_ahead_in_a_thread_gives_the_same_weights():
+    pts, tri = _sphere(np.zeros(3), 1.0, n=100)
+    assert len(tri) > proxy.PROXY_TRIANGLES
+    scene = RayScene(pts, tri)
+    positions = np.array([[0.0, -0.5, 0.0], [0.0, 0.0, 0.0], [0.0, 0.5, 0.0]])
+    parents = np.array([-1, 0, 1])
+    inline = proxy.compute_weights(pts, tri, positions, parents, scene=scene)
+    ahead = Beside(proxy.prepare, pts, tri, None, True)
+    threaded = proxy.compute_weights(pts, tri, positions, parents, scene=scene, prepared=ahead.result())
+    assert ahead.seconds > 0
+    assert np.array_equal(inline.indices, threaded.indices) and np.array_equal(inline.weights, threaded.weights)
+
+
+
+def test_part_orientation_from_the_clusterings_shells_matches_the_welded_one():
+    from usd_autorig import inside
+
+    a, ta = _sphere(np.zeros(3), 1.0, n=50)
+    b, tb = _sphere(np.array([3.0, 0.0, 0.0]), 0.5, n=50)
+    pts = np.concatenate([a, b])
+    tri = np.concatenate([ta, tb[:, ::-1] + len(a)])  # the second part modelled inside out
+    reduced = proxy.cluster(pts, tri, len(tri) // 4)
+    assert reduced.shell is not None and reduced.shell.max() == 1
+    scene = RayScene(pts, tri)
+    got = proxy.part_orientation(scene, reduced.shell)
+    assert np.array_equal(got, inside.face_orientation(scene))
+    assert (got[: len(ta)] == 1).all() and (got[len(ta):] == -1).all()

@@ -11,6 +11,7 @@ import numpy as np
 from pxr import Sdf, Usd
 
 from . import frame, read, skeleton
+from .beside import Beside
 from .errors import AutoRigError, InputError, NotHumanoidError, RigFailure, UsageError
 
 
@@ -119,50 +120,70 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     if up is None and character.up_axis.upper() not in ("Y", "Z"):
         raise InputError(f"{where}: the stage's upAxis is {character.up_axis!r}, and USD allows only Y or Z: "
                          "pass --up to say which way is up")
-    up_vector = frame.AXES[character.up_axis.upper()] if up is None else up
-    from . import ground
-
-    character, ground_points, standing_on = ground.without_ground(character, up_vector)
-    shaping = character.faces[character.shaping_faces]
     mpu = character.meters_per_unit
     if not (np.isfinite(mpu) and mpu > 0):
         raise InputError(f"{where}: the stage's metersPerUnit is {mpu:g}, not a positive number of metres")
     clock = _Clock()
+    from . import ground
+
+    with clock("ground"):
+        up_vector = frame.AXES[character.up_axis.upper()] if up is None else up
+        character, ground_points, standing_on = ground.without_ground(character, up_vector)
+    shaping = character.faces[character.shaping_faces]
     # The frame and the scene see only the shaping geometry: hidden and proxy parts may lie anywhere.
     in_shaping = np.zeros(len(character.vertices), dtype=bool)
     in_shaping[shaping.ravel()] = True
     used = np.flatnonzero(in_shaping)
     remap = np.full(len(in_shaping), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
-    with clock("ray scene"):
-        # Past a scan's density the surface is clustered to a bounded size (proxy.SCENE_TRIANGLES):
-        # the frame's sums and the Embree scene then cost the same at 300k triangles as at 3M.
+    with clock("clustering"):
+        # Past a scan's density the surface is clustered to a bounded size (proxy.SCENE_TRIANGLES)
+        # for what costs more than linear time and only needs the shape roughly: the frame's
+        # facing cues, which weld and label parts, and the start of the weights' proxy.
         work = proxy.cluster(character.vertices[used], remap[shaping], proxy.SCENE_TRIANGLES)
     clustered = len(shaping) > proxy.SCENE_TRIANGLES
     with clock("frame"):
-        fr = frame.detect_frame(work.points, work.faces, character.up_axis, up=up, forward=fwd, where=where)
+        # Measured on the surface itself, the facing cues read on the clustering (see detect_frame).
+        fr = frame.detect_frame(work.points, work.faces, character.up_axis, up=up, forward=fwd, where=where,
+                                surface=(character.vertices[used], remap[shaping]) if clustered else None)
     metres = fr.height * character.meters_per_unit
     if not MIN_HEIGHT_M <= metres <= MAX_HEIGHT_M:
         raise InputError(f"{where}: the character is {metres:.3g} m tall (metersPerUnit {character.meters_per_unit:g}); "
                          "outside 1 mm .. 10 km the file's units must be wrong")
     local = fr.to_local(character.vertices)
-    work_local = fr.to_local(work.points) if clustered else local[used]
-    lo, hi = work_local.min(axis=0), work_local.max(axis=0)
+    shape_local = local[used]
+    lo, hi = shape_local.min(axis=0), shape_local.max(axis=0)
     if max(hi[0] - lo[0], hi[2] - lo[2]) > MAX_SPREAD:
         raise NotHumanoidError(f"{where}: not a humanoid: the meshes spread {max(hi[0] - lo[0], hi[2] - lo[2]):.3g} "
                                f"times the height sideways (a standing character spreads at most {MAX_SPREAD:g})")
+    ahead = whole = None
+    if options.weights and given is None and len(character.faces) > proxy.PROXY_TRIANGLES:
+        if not clustered:
+            # The weights' proxy made in a thread beside the joints.  Not for a clustered character:
+            # there its passes over millions of points fought the main line for the GIL (1.05M: 7-11 %
+            # slower at load 3, 2.92M: 7 %); it is made in the weights' stage.
+            ahead = Beside(proxy.prepare, local, character.faces, character.shaping_faces, True)
+        elif len(used) == len(local) and bool(character.shaping_faces.all()):
+            # Every face shapes: the clustering is one of the whole mesh, and the proxy starts there.
+            whole = proxy.Reduced(fr.to_local(work.points), work.faces, work.vertex_map)
     with clock("ray scene"):
-        scene = RayScene(work_local, work.faces)
+        # One scene of the shaping surface as it is, for every cast: the joints placed on a
+        # clustered one moved (the crotch by half a pixel, the hips by 0.5 % of the height).
+        scene = RayScene(shape_local, remap[shaping])
     if given is not None:
         return _skin_given(character, fr, local, scene, given, options, clock, ground_points)
+    from . import checks
+
+    # Once per character, beside the silhouette and the joints: every reading's checks and the
+    # confidence read the same parts' volumes.
+    with clock("checks"):
+        # The clustering's shells make it one linear pass: at once, where a thread would wait for
+        # the GIL that Embree's commit and casts hold.
+        orientation = (Beside.inline(proxy.part_orientation, scene, work.shell) if clustered
+                       else Beside(checks.face_orientation, scene))
     with clock("silhouette and body map"):
         sil = silhouette.frontal_silhouette(scene, lo, hi)
     attempt: dict = {}  # the reading being tried, for the debug images
-    from . import checks
-
-    with clock("checks"):
-        # Once per character: every reading's checks and the confidence read the same parts' volumes.
-        orientation = checks.face_orientation(scene)
     try:
         cut, bmap, placement, verdict, tried = _first_passing_reading(scene, sil, where, clock, attempt, orientation)
     except NotHumanoidError as exc:
@@ -180,7 +201,7 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
             preview.debug_images(options.debug_dir, sil, attempt.get("cut", sil), attempt.get("bmap"),
                                  attempt.get("placement"), local, shaping)
     with clock("confidence"):
-        sure = confidence.joint_confidence(placement.positions, scene, bmap, placement, verdict, tried, orientation)
+        sure = confidence.joint_confidence(placement.positions, scene, bmap, placement, verdict, tried, orientation.result())
     if options.min_confidence is not None:
         name, value = sure.weakest()
         if value < options.min_confidence:
@@ -191,12 +212,14 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
     skin = None
     if options.weights:
         with clock("weights"):
-            # Where every face shapes, the scene's clustering is one of the whole mesh: the proxy starts there.
-            whole = clustered and len(used) == len(local) and bool(character.shaping_faces.all())
+            prepared = ahead.result() if ahead is not None else None
             skin = proxy.compute_weights(local, character.faces, placement.positions, skel.parents, skel.names,
                                          scene=scene, shaping=character.shaping_faces,
-                                         max_influences=options.max_influences,
-                                         clustered=proxy.Reduced(work_local, work.faces, work.vertex_map) if whole else None)
+                                         max_influences=options.max_influences, prepared=prepared, clustered=whole)
+        if ahead is not None:
+            clock.seconds["weights' proxy, beside the joints"] = ahead.seconds
+    if not clustered:
+        clock.seconds["orientation, beside the joints"] = orientation.seconds
     if skin is not None and ground_points is not None:
         skin = ground.follow_root(skin, ground_points)
     from . import facing
@@ -258,7 +281,7 @@ def _first_passing_reading(scene, sil, where, clock, attempt, orientation):
             first_error = first_error or type(exc)(f"{where}: {exc}")
             continue
         with clock("checks"):
-            verdict = checks.check_skeleton(placement.positions, scene, cut, bmap, joints.arm_region, orientation)
+            verdict = checks.check_skeleton(placement.positions, scene, cut, bmap, joints.arm_region, orientation.result())
         bad = checks.failed(verdict)
         if not bad:
             attempt.update(cut=cut, bmap=bmap, placement=placement)
