@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from shapes import uv_sphere
 from usd_autorig import frame, proxy
 from usd_autorig.errors import InputError, UsageError
 from usd_autorig.read import open_stage, read_character
@@ -106,20 +107,8 @@ def test_a_flat_mesh_has_no_height_and_is_refused():
 
 def _body(n=120):
     """A closed ellipsoid, wider sideways (x) than deep (z), standing on y = 0: about 2 n^2 triangles."""
-    theta = np.linspace(0, np.pi, n + 1)[1:-1]
-    phi = np.linspace(0, 2 * np.pi, 2 * n, endpoint=False)
-    t, p = np.meshgrid(theta, phi, indexing="ij")
-    ring = np.stack([np.sin(t) * np.cos(p), np.cos(t), np.sin(t) * np.sin(p)], -1).reshape(-1, 3)
-    pts = np.concatenate([[[0, 1, 0]], ring, [[0, -1, 0]]]) * [0.4, 1.0, 0.15] + [0.3, 1.0, -0.2]
-    m = 2 * n
-    tris = [(0, 1 + (j + 1) % m, 1 + j) for j in range(m)]
-    for i in range(n - 2):
-        for j in range(m):
-            a, b = 1 + i * m + j, 1 + i * m + (j + 1) % m
-            tris += [(a, b, b + m), (a, b + m, a + m)]
-    last = 1 + (n - 2) * m
-    tris += [(last + j, last + (j + 1) % m, last + m) for j in range(m)]
-    return pts, np.array(tris)
+    pts, tris = uv_sphere(n)
+    return pts * [0.4, 1.0, 0.15] + [0.3, 1.0, -0.2], tris
 
 
 def test_a_clustered_surface_measured_on_the_surface_itself_gives_its_frame():

@@ -9,25 +9,21 @@ import numpy as np
 import pytest
 import trimesh
 
+from shapes import box
 from usd_autorig import ground
 from usd_autorig.pipeline import rig_file
 
 UP = np.array([0.0, 1.0, 0.0])
 
 
-def _box(extents, center):
-    b = trimesh.creation.box(extents=extents)
-    b.apply_translation(center)
-    return b
-
 
 def _figure(feet_block=False):
     """A blocky figure 1.0 tall standing on y = 0: two legs (or one block of both feet), a torso, a head."""
-    parts = [_box((0.36, 0.35, 0.2), (0.0, 0.6, 0.0)), _box((0.2, 0.2, 0.2), (0.0, 0.9, 0.0))]
+    parts = [box((0.36, 0.35, 0.2), (0.0, 0.6, 0.0)), box((0.2, 0.2, 0.2), (0.0, 0.9, 0.0))]
     if feet_block:
-        parts.append(_box((0.3, 0.43, 0.16), (0.0, 0.215, 0.0)))
+        parts.append(box((0.3, 0.43, 0.16), (0.0, 0.215, 0.0)))
     else:
-        parts += [_box((0.1, 0.43, 0.12), (x, 0.215, 0.0)) for x in (-0.09, 0.09)]
+        parts += [box((0.1, 0.43, 0.12), (x, 0.215, 0.0)) for x in (-0.09, 0.09)]
     return parts
 
 
@@ -48,14 +44,14 @@ def test_a_base_under_the_feet_is_found(extents):
     parts = _figure()
     for p in parts:
         p.apply_translation([0.0, extents[1], 0.0])
-    parts.append(_box(extents, (0.03, extents[1] / 2, -0.02)))
+    parts.append(box(extents, (0.03, extents[1] / 2, -0.02)))
     vertices, faces = _mesh(parts)
     plate = ground.ground_plate(vertices, faces, UP)
     assert (plate == _faces_of(parts, len(parts) - 1)).all()
 
 
 def test_the_up_axis_decides_what_is_the_bottom():
-    parts = _figure() + [_box((0.7, 0.02, 0.7), (0.0, -0.01, 0.0))]
+    parts = _figure() + [box((0.7, 0.02, 0.7), (0.0, -0.01, 0.0))]
     vertices, faces = _mesh(parts)
     to_z = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
     assert ground.ground_plate(vertices @ to_z.T, faces, np.array([0.0, 0.0, 1.0])).any()
@@ -67,12 +63,12 @@ def test_the_up_axis_decides_what_is_the_bottom():
 def test_what_is_no_ground_is_left_in_the_body(case):
     parts = _figure(feet_block=case == "feet block")
     if case == "hat brim":
-        parts.append(_box((0.7, 0.02, 0.7), (0.0, 1.0, 0.0)))
+        parts.append(box((0.7, 0.02, 0.7), (0.0, 1.0, 0.0)))
     if case == "base too small":  # no wider than the feet: a sole, not a base
-        parts.append(_box((0.3, 0.02, 0.14), (0.0, -0.01, 0.0)))
+        parts.append(box((0.3, 0.02, 0.14), (0.0, -0.01, 0.0)))
     if case == "body on a stand":  # a thin slab half the height below the body: no ground under feet
         parts = [p.apply_translation([0.0, 0.6, 0.0]) or p for p in parts]
-        parts.append(_box((0.7, 0.02, 0.7), (0.0, -0.01, 0.0)))
+        parts.append(box((0.7, 0.02, 0.7), (0.0, -0.01, 0.0)))
     vertices, faces = _mesh(parts)
     assert not ground.ground_plate(vertices, faces, UP).any()
 

@@ -9,24 +9,20 @@ import numpy as np
 import pytest
 import trimesh
 
+from shapes import box
 from usd_autorig import bodymap, frame, silhouette
 from usd_autorig.joints_trunk import _core_depth, _neck_band, _torso_depth
 from usd_autorig.raycast import RayScene
 from usd_autorig.read import open_stage, read_character
 
 
-def _box(extents, center):
-    b = trimesh.creation.box(extents=extents)
-    b.apply_translation(center)
-    return b
-
 
 @pytest.fixture(scope="module")
 def caped_torso():
     # A torso 0.2 deep centred at z = 0.05, a cape 0.02 thick behind it, a chin 0.06 deep in front.
-    torso = _box((0.3, 0.5, 0.2), (0.0, 0.5, 0.05))
-    cape = _box((0.4, 0.6, 0.02), (0.0, 0.5, -0.12))
-    chin = _box((0.1, 0.05, 0.06), (0.0, 0.5, 0.2))
+    torso = box((0.3, 0.5, 0.2), (0.0, 0.5, 0.05))
+    cape = box((0.4, 0.6, 0.02), (0.0, 0.5, -0.12))
+    chin = box((0.1, 0.05, 0.06), (0.0, 0.5, 0.2))
     mesh = trimesh.util.concatenate([torso, cape, chin])
     scene = RayScene(mesh.vertices, mesh.faces)
     lo, hi = mesh.bounds

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from benchmarks import speed
+from shapes import uv_sphere
 from usd_autorig import pipeline, proxy, proxy_transfer, read, weights
 from usd_autorig.beside import Beside
 from usd_autorig.raycast import RayScene
@@ -14,20 +15,8 @@ from usd_autorig.raycast import RayScene
 
 def _sphere(center, radius, n=40):
     """A closed UV sphere (poles welded) of about 2 n^2 triangles."""
-    theta = np.linspace(0, np.pi, n + 1)[1:-1]
-    phi = np.linspace(0, 2 * np.pi, 2 * n, endpoint=False)
-    t, p = np.meshgrid(theta, phi, indexing="ij")
-    ring = np.stack([np.sin(t) * np.cos(p), np.cos(t), np.sin(t) * np.sin(p)], -1).reshape(-1, 3)
-    pts = np.concatenate([[[0, 1, 0]], ring, [[0, -1, 0]]]) * radius + center
-    m = 2 * n
-    tris = [(0, 1 + (j + 1) % m, 1 + j) for j in range(m)]
-    for i in range(n - 2):
-        for j in range(m):
-            a, b = 1 + i * m + j, 1 + i * m + (j + 1) % m
-            tris += [(a, b, b + m), (a, b + m, a + m)]
-    last = len(pts) - 1
-    tris += [(last, 1 + (n - 2) * m + j, 1 + (n - 2) * m + (j + 1) % m) for j in range(m)]
-    return pts, np.array(tris)
+    pts, tris = uv_sphere(n)
+    return pts * radius + center, tris
 
 
 def _dense(skin, joints):

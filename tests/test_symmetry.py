@@ -6,25 +6,21 @@ import numpy as np
 import pytest
 import trimesh
 
+from shapes import box
 from usd_autorig import frame, symmetry
 
 UP = np.array([0.0, 1.0, 0.0])
 
 
-def _box(extents, center):
-    b = trimesh.creation.box(extents=extents)
-    b.apply_translation(center)
-    return b
-
 
 def _figure_arms_down(backpack=True):
     """A blocky figure facing +z, arms hanging, feet ahead, a big pack on its back: as deep as it is wide."""
-    parts = [_box((0.34, 0.35, 0.2), (0.0, 0.6, 0.0)), _box((0.2, 0.2, 0.2), (0.0, 0.9, 0.04))]
-    parts += [_box((0.1, 0.43, 0.12), (x, 0.215, 0.0)) for x in (-0.09, 0.09)]
-    parts += [_box((0.1, 0.05, 0.2), (x, 0.025, 0.06)) for x in (-0.09, 0.09)]  # feet, toes forward
-    parts += [_box((0.07, 0.4, 0.08), (x, 0.55, 0.0)) for x in (-0.21, 0.21)]  # arms down
+    parts = [box((0.34, 0.35, 0.2), (0.0, 0.6, 0.0)), box((0.2, 0.2, 0.2), (0.0, 0.9, 0.04))]
+    parts += [box((0.1, 0.43, 0.12), (x, 0.215, 0.0)) for x in (-0.09, 0.09)]
+    parts += [box((0.1, 0.05, 0.2), (x, 0.025, 0.06)) for x in (-0.09, 0.09)]  # feet, toes forward
+    parts += [box((0.07, 0.4, 0.08), (x, 0.55, 0.0)) for x in (-0.21, 0.21)]  # arms down
     if backpack:
-        parts.append(_box((0.3, 0.4, 0.3), (0.0, 0.6, -0.27)))
+        parts.append(box((0.3, 0.4, 0.3), (0.0, 0.6, -0.27)))
     m = trimesh.util.concatenate(parts)
     # Dense as a character's surface is: the cues and the mirror read triangle centroids.
     vertices, faces = trimesh.remesh.subdivide_to_size(m.vertices, m.faces, max_edge=0.02)
