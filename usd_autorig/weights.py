@@ -44,6 +44,7 @@ from .weights_mesh import (  # noqa: F401  (re-exported: tests and the voxel met
 from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid
 from .weights_template import HANGING_SHARE, between_legs, clavicle_owner, hip_owner, owner_axes, rigid_units, trunk_bones
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
+from .weights_mirror import symmetrize
 from .weights_voxel import compute_voxel_weights
 
 # Rays start this far along their direction and ignore hits this close to the vertex, so a vertex does
@@ -110,7 +111,7 @@ def bone_segments(positions, parents, names=None):
 def compute_weights(vertices, faces, positions, parents, names=None, scene: RayScene | None = None,
                     max_influences: int = 4, laplacian: str = "cotan", contacts: bool = False,
                     rigid: bool = True, clavicle: bool = True, layers: bool = True, bones: str = "template",
-                    seams: str = "loose", hips: bool = True) -> SkinWeights:
+                    seams: str = "loose", hips: bool = True, mirror: bool = False) -> SkinWeights:
     """Bone-heat skin weights (Baran & Popovic 2007) for every vertex, top ``max_influences`` joints.
 
     ``vertices`` are all bound points (N, 3) and ``faces`` (M, 3) their triangles, in the normalised
@@ -129,6 +130,9 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     (weights_band.close_touching_seams): "loose" (default: where one side holds no bone), "all", or
     "none".  Measured against "none": the seams the artists keep closed 21.1 -> 5.5 % ("all": 1.7 %)
     of height, agreement 90.2 -> 90.1 % (88.8 %), deformation 0.486 -> 0.482 % (0.496 %).  ``hips``: the buttock heats the hips (weights_template.hip_owner).
+    ``mirror``: mirrored vertices share their weights (weights_mirror.symmetrize), off by default: on,
+    coarse 90.1 -> 90.2 %, RiggedFigure 78.8 -> 81.1, Quaternius_Knight 82.5 -> 81.1, deformation 0.482 -> 0.483 %;
+    on average a coin flip at each boundary vertex the two sides split on, not a better boundary.
     """
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
@@ -225,6 +229,8 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
             if len(point):
                 coupling = (point, corners, bary)
         w[active] = _solve_heat(points, tri, active, label, heat, p, coupling, laplacian)
+        if mirror and bones == "template":
+            symmetrize(points, w, positions, names, owners)
         fixed = np.zeros(len(points), dtype=bool)
         if rigid:
             fixed = make_rigid(points, tri, label, w, rigid_units(names, owners),
@@ -384,4 +390,5 @@ METHODS = {
     "robust-heat": _variant(laplacian="robust"),
     "voxel": compute_voxel_weights,
     "heat-rigger": _variant(bones="rigger"),
+    "heat-mirror": _variant(mirror=True),
 }
