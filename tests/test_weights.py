@@ -452,6 +452,11 @@ def seam_gap(vertices, faces, sw, transforms) -> float:
     label = connected_components(graph, directed=False)[1]
     point, corners, bary = contact_pairs(vertices, faces, label, tol=0.0025)
     assert len(point) > 20, "the shells do not touch: the test would prove nothing"
+    return contact_opening(vertices, sw, transforms, point, corners, bary)
+
+
+def contact_opening(vertices, sw, transforms, point, corners, bary) -> float:
+    """How far the contacts (``point`` on the triangle ``corners`` at ``bary``) open under ``transforms``."""
     rest = np.linalg.norm(vertices[point] - np.einsum("pk,pkc->pc", bary, vertices[corners]), axis=1)
     posed = skin(vertices, sw, transforms)
     moved = np.linalg.norm(posed[point] - np.einsum("pk,pkc->pc", bary, posed[corners]), axis=1)

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from test_weights import (NAMES, PARENTS, T_ARMS, check_valid, compute_weights, concatenate, humanoid, rotation_x,
-                          skin, subtree_turn, tube)
+from test_weights import (NAMES, PARENTS, T_ARMS, check_valid, compute_weights, concatenate, contact_opening,
+                          humanoid, rotation_x, subtree_turn, tube)
 from usd_autorig.raycast import RayScene
 
 
@@ -22,10 +22,7 @@ def seam_gap_between(vertices, faces, sw, transforms, a, b, parts) -> float:
     mine = np.array([{label[p], label[c[0]]} == pair for p, c in zip(point, corners)], dtype=bool)
     point, corners, bary = point[mine], corners[mine], bary[mine]
     assert len(point) > 20, "the parts do not touch: the test would prove nothing"
-    rest = np.linalg.norm(vertices[point] - np.einsum("pk,pkc->pc", bary, vertices[corners]), axis=1)
-    posed = skin(vertices, sw, transforms)
-    moved = np.linalg.norm(posed[point] - np.einsum("pk,pkc->pc", bary, posed[corners]), axis=1)
-    return float((moved - rest).max())
+    return contact_opening(vertices, sw, transforms, point, corners, bary)
 
 
 def test_support_tree_follows_what_a_shell_lies_on_not_what_it_touches():
