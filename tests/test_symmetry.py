@@ -39,10 +39,10 @@ def test_the_mirror_plane_of_the_figure_is_its_sagittal_plane():
     cen, areas, _ = frame._surface_samples(vertices, faces)
     e1, e2 = frame._plane_basis(UP)
     # Handed the depth as the spread's axis, with a spread that does not tell: the mirror decides.
-    axis, how = symmetry.left_right_axis(cen, areas, UP, e1, e2, np.array([0.0, 0.0, 1.0]), 1.05)
+    axis, how = symmetry.left_right_axis(cen, areas, e1, e2, np.array([0.0, 0.0, 1.0]), 1.05)
     assert how == "mirror symmetry" and abs(axis @ np.array([1.0, 0.0, 0.0])) > 0.995
     # A clear spread is the span, whatever the mirror says.
-    axis, how = symmetry.left_right_axis(cen, areas, UP, e1, e2, np.array([0.0, 0.0, 1.0]), 3.0)
+    axis, how = symmetry.left_right_axis(cen, areas, e1, e2, np.array([0.0, 0.0, 1.0]), 3.0)
     assert how == "span" and np.allclose(axis, [0.0, 0.0, 1.0])
 
 

@@ -136,7 +136,7 @@ def detect_frame(
         evals, evecs = np.linalg.eigh(spread())
         side = evecs[:, 1]  # largest spread: the left-right axis, where it is clearly the largest
         ratio = float(evals[1] / max(evals[0], 1e-12))
-        side_world, _ = symmetry.left_right_axis(centroids, areas, up_vec, e1, e2, side[0] * e1 + side[1] * e2, ratio)
+        side_world, _ = symmetry.left_right_axis(centroids, areas, e1, e2, side[0] * e1 + side[1] * e2, ratio)
         fwd = np.cross(side_world, up_vec)
         fwd /= np.linalg.norm(fwd)
         fwd, source = _facing(vertices, faces, samples, centroids, areas, heights, low, height, fwd, up_vec,

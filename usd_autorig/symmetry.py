@@ -40,8 +40,9 @@ def mirror_distance(points: np.ndarray, tree, normal: np.ndarray) -> float:
     return float(d.mean())
 
 
-def left_right_axis(centroids, areas, up, e1, e2, spread_axis: np.ndarray, spread_ratio: float):
-    """The left-right axis (a unit vector in the floor plane, sign arbitrary) and how it was chosen.
+def left_right_axis(centroids, areas, e1, e2, spread_axis: np.ndarray, spread_ratio: float):
+    """The left-right axis (a unit vector in the floor plane spanned by ``e1`` and ``e2``, sign
+    arbitrary) and how it was chosen.
 
     ``spread_axis`` is the direction of the surface's largest spread (in world space), and
     ``spread_ratio`` its variance over the other's.
