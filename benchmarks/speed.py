@@ -68,8 +68,8 @@ def rig_file(*args, **kwargs):
         json.dump([r.timings for r in results], f)
     return results, reports
 pipeline.rig_file = rig_file
-from usd_autorig.cli import main
-sys.exit(main(sys.argv[1:]))
+from usd_autorig.cli import entry
+entry()
 """
 
 

@@ -278,5 +278,26 @@ def fit_line(line: str, limit: int = MAX_LINE) -> str:
 _PATH_KEEP = 40
 
 
+def entry() -> None:
+    """The ``usdautorig`` command: :func:`main`, then out of the process at once.
+
+    Once the rig is written and the output flushed there is nothing left to keep: tearing the
+    interpreter down (freeing the meshes' arrays, unloading USD's plugins and the compiled
+    modules) took 0.1 s of a 1.5 s rig at 117k triangles.  A batch keeps the normal exit, where
+    its worker pool and a Dask client shut down.  :func:`main` itself returns, for callers in a
+    process of their own.
+    """
+    argv = sys.argv[1:]
+    code = main(argv)
+    if argv and argv[0] == "batch":
+        sys.exit(code)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a reader that went away (`| head`) or a closed stream
+            pass
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

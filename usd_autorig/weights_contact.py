@@ -24,8 +24,6 @@ def contact_pairs(points, tri, label, tol: float = TOUCH_DISTANCE):
     one closest-point query (libigl's AABB tree) per shell over the other shells' points inside its
     bounding box.
     """
-    import igl
-
     empty = np.zeros(0, np.int64), np.zeros((0, 3), np.int64), np.zeros((0, 3))
     if len(tri) == 0:
         return empty
@@ -33,6 +31,8 @@ def contact_pairs(points, tri, label, tol: float = TOUCH_DISTANCE):
     shells, first = np.unique(face_shell, return_index=True)
     if len(shells) < 2:
         return empty
+    import igl  # here, not above: a one-shell character (a scan) never needs libigl's 0.07 s import
+
     order = np.argsort(face_shell, kind="stable")
     cuts = np.searchsorted(face_shell[order], shells)
     bounds = np.r_[cuts, len(order)]
@@ -181,8 +181,6 @@ def loose_shells(points, tri, label, starts, ends) -> np.ndarray:
     """(label count,) bool: the separate shells (not the largest) that no bone passes inside, by the
     generalised winding number of each shell at points along every bone (Jacobson et al. 2013; libigl's
     fast version holds on open sheets): a cape, a hood, hair, a skirt's sheet in front of the legs."""
-    import igl
-
     out = np.zeros(label.max() + 1, dtype=bool)
     if len(tri) == 0:
         return out
@@ -207,9 +205,12 @@ def loose_shells(points, tri, label, starts, ends) -> np.ndarray:
     present[face_shell] = True
     out[:] = present & ~boxed
     out[body] = False
+    boxed[body] = False
+    if not (present & boxed).any():
+        return out
+    import igl  # here, not above: a one-shell character (a scan) never needs libigl's 0.07 s import
+
     for s in np.flatnonzero(present & boxed):
-        if s == body:
-            continue
         winding = igl.fast_winding_number(points, np.ascontiguousarray(tri[face_shell == s]), samples)
         out[s] = np.abs(winding).max() < INSIDE_WINDING
     return out
