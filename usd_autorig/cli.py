@@ -284,13 +284,14 @@ def entry() -> None:
     Once the rig is written and the output flushed there is nothing left to keep: tearing the
     interpreter down (freeing the meshes' arrays, unloading USD's plugins and the compiled
     modules) took 0.1 s of a 1.5 s rig at 117k triangles.  A batch keeps the normal exit, where
-    its worker pool and a Dask client shut down.  :func:`main` itself returns, for callers in a
+    its worker pool and a Dask client shut down, and so does a process under a profiler or
+    coverage, which write their data then.  :func:`main` itself returns, for callers in a
     process of their own.
     """
     argv = sys.argv[1:]
     code = main(argv)
-    if argv and argv[0] == "batch":
-        sys.exit(code)
+    if (argv and argv[0] == "batch") or sys.getprofile() is not None or sys.gettrace() is not None:
+        sys.exit(code)  # a profiler or coverage watching the process writes its data at exit
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()

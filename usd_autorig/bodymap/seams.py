@@ -222,7 +222,6 @@ def _arm_seams(sil: Silhouette, evidence: np.ndarray, starts, sign: float, cente
     first, last = int(r0.min()), int(min(h - 1, r0.max() + reach))
     steps = (-sign * _SEAM_STEPS).astype(int)  # columns per row, toward the middle first
     k = len(steps)
-    inward = _SEAM_STEPS > 0
     inset = ndimage.distance_transform_cdt(sil.mask, metric="chessboard") >= _SEAM_INSET
     # An arm's seam stays on its own side of the body.
     inset &= _own_side(sil, sign, center_x)[None, :]
@@ -230,28 +229,14 @@ def _arm_seams(sil: Silhouette, evidence: np.ndarray, starts, sign: float, cente
     # never turns out again: going up, a seam that turns out runs round a shoulder or a head).
     value = np.full((2, k, w), -np.inf)
     origin = np.full((2, k, w), -1)
+    plan = _seam_plan(k, w, steps)
     came = np.full((last - first + 1, 2, k, w), -1, dtype=np.int8)  # previous state, turned * k + step
     best = np.zeros(len(pts))
     best_at = [None] * len(pts)
     for r in range(first, last + 1):  # rows of pixels, two hundred at most
         if r > first:
             gain = np.where(evidence[r], 1.0 - _SEAM_SUPPORT, -_SEAM_SUPPORT)
-            new = np.full((2, k, w), -np.inf)
-            new_origin = np.full((2, k, w), -1)
-            for t in range(2):
-                for j in range(k):
-                    if t == 1 and _SEAM_STEPS[j] < 0:
-                        continue
-                    for tp in range(t + 1):
-                        if tp == 0 and bool(inward[j]) != (t == 1):
-                            continue  # turned is set by the first step toward the middle
-                        for p in range(max(j - 1, 0), min(j + 2, k)):
-                            moved = _shift_cols(value[tp, p], steps[j])
-                            better = moved > new[t, j]
-                            new[t, j][better] = moved[better]
-                            new_origin[t, j][better] = _shift_cols(origin[tp, p], steps[j], -1)[better]
-                            came[r - first, t, j][better] = tp * k + p
-                    new[t, j] += gain - _SEAM_STEP_COST[j]
+            new, new_origin, came[r - first] = _seam_step(value, origin, plan, gain)
             since = r - r0[np.maximum(new_origin, 0)]
             allowed = sil.mask[r][None, None, :] & (inset[r][None, None, :] | (since <= _SEAM_INSET))
             allowed &= (new_origin >= 0) & (since <= reach)
@@ -289,14 +274,54 @@ def _arm_seams(sil: Silhouette, evidence: np.ndarray, starts, sign: float, cente
     return seams
 
 
-def _shift_cols(a: np.ndarray, d: int, fill=-np.inf) -> np.ndarray:
-    """b[c] = a[c - d]: a value at column c moves to c + d."""
-    out = np.full_like(a, fill)
-    if d >= 0:
-        out[d:] = a[: len(a) - d]
-    else:
-        out[:d] = a[-d:]
-    return out
+def _seam_plan(k: int, w: int, steps: np.ndarray) -> dict:
+    """The dynamic programme's moves over states ``turned * k + step``, as index arrays made once
+    per programme: a seam's step changes by at most one a row, and once turned toward the middle
+    it stays so.  The moves into one state are side by side in a table row of slots, in the order
+    the seam prefers them on a tie; a slot no move fills is never chosen."""
+    inward = _SEAM_STEPS > 0
+    target, source = [], []
+    for t in range(2):
+        for j in range(k):
+            if t == 1 and _SEAM_STEPS[j] < 0:
+                continue
+            for tp in range(t + 1):
+                if tp == 0 and bool(inward[j]) != (t == 1):
+                    continue  # turned is set by the first step toward the middle
+                for p in range(max(j - 1, 0), min(j + 2, k)):
+                    target.append(t * k + j)
+                    source.append(tp * k + p)
+    target, source = np.array(target), np.array(source)
+    slot = np.arange(len(target)) - np.searchsorted(target, target)
+    slots = int(slot.max()) + 1
+    from_col = np.arange(w)[None, :] - steps[target % k][:, None]  # a move into step j shifts by steps[j]
+    outside = (from_col < 0) | (from_col >= w)
+    move = np.full((2 * k, slots), -1)
+    move[target, slot] = np.arange(len(target))
+    return {"source": source, "take": source[:, None] * w + np.clip(from_col, 0, w - 1), "outside": outside,
+            "row": target * slots + slot, "slots": slots, "move": move,
+            "cost": _SEAM_STEP_COST[np.arange(2 * k) % k][:, None]}
+
+
+def _seam_step(value: np.ndarray, origin: np.ndarray, plan: dict, gain: np.ndarray):
+    """One row of :func:`_arm_seams`' programme, every move at once: per state ``(2, k, w)`` the
+    best move into it (the first of equals), its start and the state it came from (-1: none)."""
+    shape = value.shape
+    states, w = shape[0] * shape[1], shape[2]
+    moved = value.ravel()[plan["take"]]
+    moved[plan["outside"]] = -np.inf
+    table = np.full((states * plan["slots"], w), -np.inf)
+    table[plan["row"]] = moved
+    table = table.reshape(states, plan["slots"], w)
+    pick = table.argmax(axis=1)
+    cols = np.arange(w)[None, :]
+    chosen = plan["move"][np.arange(states)[:, None], pick]  # (states, w) move index, -1: an empty slot
+    found = (table.max(axis=1) > -np.inf) & (chosen >= 0)
+    chosen = np.maximum(chosen, 0)
+    new = np.where(found, moved[chosen, cols], -np.inf) + (gain[None, :] - plan["cost"])
+    new_origin = np.where(found, origin.ravel()[plan["take"][chosen, cols]], -1)
+    came = np.where(found, plan["source"][chosen], -1).astype(np.int8)
+    return new.reshape(shape), new_origin.reshape(shape), came.reshape(shape)
 
 
 def _cut(mask: np.ndarray, seam, sideways: bool = True) -> None:
