@@ -15,6 +15,8 @@ limb's own radius so far.
 
 from __future__ import annotations
 
+import functools
+import statistics
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -70,15 +72,24 @@ def fan_directions(axis: np.ndarray, n: int = FAN_RAYS) -> np.ndarray:
     ref = np.array([0.0, 0.0, 1.0]) if abs(axis[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
     u = ref - (ref @ axis) * axis
     u /= np.linalg.norm(u)
-    v = np.cross(axis, u)
+    v = np.array([axis[1] * u[2] - axis[2] * u[1], axis[2] * u[0] - axis[0] * u[2], axis[0] * u[1] - axis[1] * u[0]])
+    cos, sin = _circle(n)
+    return cos * u + sin * v
+
+
+@functools.lru_cache(maxsize=8)
+def _circle(n: int):
+    """(n, 1) cosines and sines of n angles evenly round a turn (every fan of a march shares them)."""
     theta = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
-    return np.cos(theta)[:, None] * u + np.sin(theta)[:, None] * v
+    cos, sin = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    cos.flags.writeable = sin.flags.writeable = False
+    return cos, sin
 
 
 def weighted_barycenter(polygon: np.ndarray) -> np.ndarray:
     """Barycenter of a closed polygon's vertices, each weighted by half its two edges' lengths."""
-    edges = np.linalg.norm(np.roll(polygon, -1, axis=0) - polygon, axis=1)
-    weights = 0.5 * (edges + np.roll(edges, 1))
+    edges = np.linalg.norm(np.concatenate([polygon[1:], polygon[:1]]) - polygon, axis=1)  # edge i: to vertex i + 1
+    weights = 0.5 * (edges + np.concatenate([edges[-1:], edges[:-1]]))
     if weights.sum() <= 0:
         return polygon.mean(axis=0)
     return (polygon * weights[:, None]).sum(axis=0) / weights.sum()
@@ -96,19 +107,19 @@ def cast_slice(scene: RayScene, center: np.ndarray, axis: np.ndarray, n_rays: in
     hits = scene.first_hits(np.broadcast_to(center, dirs.shape), dirs, max_distance)
     ok = hits.hit
     share = float(ok.mean())
-    if ok.sum() >= 3:
-        limit = clip if clip is not None else 2.0 * float(np.median(hits.distance[ok]))
-        hits.distance[ok] = np.minimum(hits.distance[ok], limit)
     if ok.sum() < 3:
         empty = np.zeros((0, 3))
         return Slice(np.asarray(center, float), np.asarray(axis, float), empty, np.asarray(center, float), np.inf, share, np.zeros(3))
-    polygon = center + dirs[ok] * hits.distance[ok][:, None]
+    distance = hits.distance[ok]
+    radius = float(np.median(distance))
+    distance = np.minimum(distance, clip if clip is not None else 2.0 * radius)
+    polygon = center + dirs[ok] * distance[:, None]
     return Slice(
         center=np.asarray(center, dtype=np.float64),
         axis=np.asarray(axis, dtype=np.float64),
         polygon=polygon,
         barycenter=weighted_barycenter(polygon),
-        radius=float(np.median(hits.distance[ok])),
+        radius=float(np.median(distance)),
         hit_share=share,
         extent=polygon.max(axis=0) - polygon.min(axis=0),
     )
@@ -183,12 +194,13 @@ def _fan_share(scene, center, d, slices, n_rays) -> float:
 
 def _inside_slice(scene, center, d, slices, n_rays):
     """The fan at ``center`` if it is inside the limb, else (None, why)."""
-    radius_cap = None if not slices else 4.0 * _running_radius(slices)
-    clip = None if not slices else 2.0 * _running_radius(slices)
+    running = _running_radius(slices) if slices else None
+    radius_cap = None if not slices else 4.0 * running
+    clip = None if not slices else 2.0 * running
     sl = cast_slice(scene, center, d, n_rays, max_distance=radius_cap, clip=clip)
     if sl.hit_share < _MIN_HIT_SHARE:
         return None, "left the mesh (rays escape)"
-    if slices and sl.radius > _RADIUS_JUMP * _running_radius(slices):
+    if slices and sl.radius > _RADIUS_JUMP * running:
         return None, "left the limb (slice widens)"
     return sl, ""
 
@@ -203,4 +215,4 @@ def find_inside(scene: RayScene, candidates: np.ndarray, axis: np.ndarray, n_ray
 
 
 def _running_radius(slices) -> float:
-    return float(np.median([s.radius for s in slices[-6:]]))
+    return statistics.median(float(s.radius) for s in slices[-6:])  # six numbers: no array needed
