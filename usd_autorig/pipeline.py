@@ -63,6 +63,8 @@ MAX_HEIGHT_M = 1e4
 # Widest sideways (or front to back) spread of a standing humanoid, in heights: a T-pose spans
 # about 1, a character holding a long spear out 2.
 MAX_SPREAD = 4.0
+# Up to this many triangles the weights' proxy is made in a thread beside the joints.
+BESIDE_MAX_TRIANGLES = 500_000
 
 
 def rig(stage: Usd.Stage, options: RigOptions | None = None) -> Rig:
@@ -158,14 +160,15 @@ def _rig_character(character: read.CharacterMesh, options: RigOptions, where: st
                                f"times the height sideways (a standing character spreads at most {MAX_SPREAD:g})")
     ahead = whole = None
     if options.weights and given is None and len(character.faces) > proxy.PROXY_TRIANGLES:
-        if not clustered:
-            # The weights' proxy made in a thread beside the joints.  Not for a clustered character:
-            # there its passes over millions of points fought the main line for the GIL (1.05M: 7-11 %
-            # slower at load 3, 2.92M: 7 %); it is made in the weights' stage.
-            ahead = Beside(proxy.prepare, local, character.faces, character.shaping_faces, True)
-        elif len(used) == len(local) and bool(character.shaping_faces.all()):
+        if clustered and len(used) == len(local) and bool(character.shaping_faces.all()):
             # Every face shapes: the clustering is one of the whole mesh, and the proxy starts there.
             whole = proxy.Reduced(fr.to_local(work.points), work.faces, work.vertex_map)
+        if len(character.faces) <= BESIDE_MAX_TRIANGLES:
+            # The weights' proxy made in a thread beside the joints (299k: 2.2 -> 1.9 s at load
+            # 2.7).  Not for millions of triangles: there its passes over every point fought the
+            # main line for the GIL (1.05M: 7-11 % slower at load 3, 2.92M: 7 %); it is made in
+            # the weights' stage.
+            ahead = Beside(proxy.prepare, local, character.faces, character.shaping_faces, True, whole)
     with clock("ray scene"):
         # One scene of the shaping surface as it is, for every cast: the joints placed on a
         # clustered one moved (the crotch by half a pixel, the hips by 0.5 % of the height).
