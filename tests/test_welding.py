@@ -15,6 +15,15 @@ def test_unique_rows_inverse_is_numpys(columns):
     assert np.array_equal(welding.unique_rows_inverse(keys), expected)
 
 
+@pytest.mark.parametrize("half_span", [40, 1 << 29])  # packed into one int64; too wide for that, folded
+def test_unique_rows_inverse_packed_and_folded_are_numpys(half_span):
+    rng = np.random.default_rng(half_span % 97)
+    keys = rng.integers(-half_span, half_span, size=(3000, 3))
+    keys = np.concatenate([keys, keys[:400]])[rng.permutation(3400)]
+    expected = np.unique(keys, axis=0, return_inverse=True)[1].ravel()
+    assert np.array_equal(welding.unique_rows_inverse(keys), expected)
+
+
 def test_unique_rows_inverse_wide_columns_fall_back():
     keys = np.array([[0, 1 << 40], [5, -(1 << 40)], [0, 1 << 40]], dtype=np.int64)
     assert welding.unique_rows_inverse(keys).tolist() == [0, 1, 0]

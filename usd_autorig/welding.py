@@ -26,6 +26,12 @@ def unique_rows_inverse(keys: np.ndarray) -> np.ndarray:
     span = keys.max(axis=0) - lo + 1
     if (span > _MAX_SPAN).any():
         return np.unique(keys, axis=0, return_inverse=True)[1].ravel()
+    if float(np.prod(span.astype(np.float64))) < 2.0**62:
+        # Every column packed into one int64 (mixed radix, first column most significant): one sort.
+        packed = keys[:, 0] - lo[0]
+        for c in range(1, keys.shape[1]):
+            packed = packed * span[c] + (keys[:, c] - lo[c])
+        return np.unique(packed, return_inverse=True)[1].ravel()
     # Rank of the rows by their first column, then fold in one column at a time: the rank so far
     # (below n) times the next column's span stays inside int64, and keeps the lexicographic order.
     rank = keys[:, 0] - lo[0]
