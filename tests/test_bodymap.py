@@ -373,3 +373,56 @@ def test_hands_reaching_the_floor_beside_short_legs_are_no_feet_and_a_neck_is_no
         assert abs(first.foot[side][1] - 0.03) < 0.01
         assert abs(first.armpit[side][1] - 0.45) < 0.03, first.armpit  # the shoulder, not the neck
         assert first.hand[side][1] < 0.1, first.hand
+
+
+def _seam_step_by_loops(value, origin, steps, gain):
+    """The arm seams' programme row as it was first written, one move at a time (the reference)."""
+    from usd_autorig.bodymap.seams import _SEAM_STEP_COST, _SEAM_STEPS
+
+    def shifted(a, d, fill):
+        out = np.full_like(a, fill)
+        if d >= 0:
+            out[d:] = a[: len(a) - d]
+        else:
+            out[:d] = a[-d:]
+        return out
+
+    _, k, w = value.shape
+    inward = _SEAM_STEPS > 0
+    new, new_origin = np.full((2, k, w), -np.inf), np.full((2, k, w), -1)
+    came = np.full((2, k, w), -1, dtype=np.int8)
+    for t in range(2):
+        for j in range(k):
+            if t == 1 and _SEAM_STEPS[j] < 0:
+                continue
+            for tp in range(t + 1):
+                if tp == 0 and bool(inward[j]) != (t == 1):
+                    continue
+                for p in range(max(j - 1, 0), min(j + 2, k)):
+                    moved = shifted(value[tp, p], steps[j], -np.inf)
+                    better = moved > new[t, j]
+                    new[t, j][better] = moved[better]
+                    new_origin[t, j][better] = shifted(origin[tp, p], steps[j], -1)[better]
+                    came[t, j][better] = tp * k + p
+            new[t, j] += gain - _SEAM_STEP_COST[j]
+    return new, new_origin, came
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_seam_step_takes_every_move_as_the_loops_do(sign):
+    from usd_autorig.bodymap.seams import _SEAM_STEPS, _seam_plan, _seam_step
+
+    rng = np.random.default_rng(3)
+    k, w = len(_SEAM_STEPS), 37
+    steps = (-sign * _SEAM_STEPS).astype(int)
+    plan = _seam_plan(k, w, steps)
+    for _ in range(20):
+        # Few distinct values, so that ties between moves are common; unreached states too.
+        value = rng.integers(0, 4, size=(2, k, w)).astype(float)
+        value[rng.random(value.shape) < 0.3] = -np.inf
+        origin = np.where(np.isfinite(value), rng.integers(0, 5, size=value.shape), -1)
+        gain = np.where(rng.random(w) < 0.5, 0.4, -0.6)
+        got = _seam_step(value, origin, plan, gain)
+        expected = _seam_step_by_loops(value, origin, steps, gain)
+        for a, b in zip(got, expected):
+            assert np.array_equal(a, b)
