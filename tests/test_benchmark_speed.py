@@ -53,8 +53,9 @@ def test_the_child_times_this_checkout_whatever_the_working_folder(tmp_path, mon
     decoy = tmp_path / "usd_autorig"
     decoy.mkdir()
     (decoy / "__init__.py").write_text("raise SystemExit('the decoy was imported')\n")
-    child = speed._CHILD.replace("from usd_autorig.cli import main\nsys.exit(main(sys.argv[1:]))",
+    child = speed._CHILD.replace("from usd_autorig.cli import entry\nentry()",
                                  "print(pipeline.__file__)")
+    assert child != speed._CHILD
     env = dict(__import__("os").environ, USD_AUTORIG_SPEED_REPO=str(speed.REPO))
     out = subprocess.run([sys.executable, "-c", child], cwd=tmp_path, env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
