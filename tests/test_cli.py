@@ -362,3 +362,17 @@ def test_bending_the_left_elbow_with_bake_skinning(rigged, tmp_path):
              for p in MESHES}
     # No prim between the SkelRoot and the meshes moves anything: local points are world points.
     _assert_only_the_left_forearm_moved(baked, elbow)
+
+
+def test_console_script_leaves_with_its_output_and_exit_code(example_usda, tmp_path):
+    """`usdautorig` leaves the process without tearing the interpreter down (cli.entry): the line it
+    printed must still reach a pipe, the rig be whole on disk, and a refusal keep its exit code."""
+    script = Path(sys.executable).with_name("usdautorig")
+    out = tmp_path / "rigged.usda"
+    proc = subprocess.run([str(script), str(example_usda), str(out)], capture_output=True, text=True, timeout=TIMEOUT)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("usdautorig: rigged ")
+    assert Usd.Stage.Open(str(out)).GetPrimAtPath("/") and out.read_text().rstrip().endswith("}")
+    missing = subprocess.run([str(script), str(tmp_path / "missing.usda"), str(tmp_path / "o.usda")],
+                             capture_output=True, text=True, timeout=TIMEOUT)
+    assert missing.returncode == 2 and "no such file" in missing.stderr
