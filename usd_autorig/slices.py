@@ -195,12 +195,11 @@ def _fan_share(scene, center, d, slices, n_rays) -> float:
 def _inside_slice(scene, center, d, slices, n_rays):
     """The fan at ``center`` if it is inside the limb, else (None, why)."""
     running = _running_radius(slices) if slices else None
-    radius_cap = None if not slices else 4.0 * running
-    clip = None if not slices else 2.0 * running
+    radius_cap, clip = (None, None) if running is None else (4.0 * running, 2.0 * running)
     sl = cast_slice(scene, center, d, n_rays, max_distance=radius_cap, clip=clip)
     if sl.hit_share < _MIN_HIT_SHARE:
         return None, "left the mesh (rays escape)"
-    if slices and sl.radius > _RADIUS_JUMP * running:
+    if running is not None and sl.radius > _RADIUS_JUMP * running:
         return None, "left the limb (slice widens)"
     return sl, ""
 
