@@ -330,8 +330,9 @@ def test_visibility_keeps_arm_weights_off_the_torso():
     below_shoulder = vertices[torso, 1] < 0.72  # above, the upper arm is inside the torso box
     # Without the visibility test the torso's sides take the arm (so the test can fail) ...
     assert blind[torso][below_shoulder][:, arm_joints].max() > 0.3
-    # ... with it they do not.
-    assert seen[torso][below_shoulder][:, arm_joints].max() < 1e-3
+    # ... with it they do not (a trace under half a per cent may stay where the arm touches the torso's
+    # side: weights_band.keep_chain_bones keeps the bones of the chain to the arm there).
+    assert seen[torso][below_shoulder][:, arm_joints].max() < 5e-3
     arm = slices["left_arm"]
     y = vertices[arm, 1]
     forearm = (y < pos[J["LeftForeArm"], 1] - 0.04) & (y > pos[J["LeftHand"], 1])

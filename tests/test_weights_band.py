@@ -78,3 +78,34 @@ def test_hair_on_the_neck_keeps_its_seam_closed_by_default():
     closed = seam_gap_between(vertices, faces, kept, nod, "hair", "neck", parts)
     opened = seam_gap_between(vertices, faces, apart, nod, "hair", "neck", parts)
     assert closed < 0.001 and opened > 5 * closed
+
+
+def test_an_articulation_keeps_only_its_chain_bones_at_the_seam():
+    """A chibi's head (rigid on the head bone) on its torso, whose top took some of the arm and the
+    hips by diffusion: at the contact the torso keeps only the bones between the chest and the head,
+    so raising the arm or turning the spine no longer opens the seam, while nodding the head still
+    does (an articulation); a point keeps its own strongest bone (weights_band.keep_chain_bones)."""
+    from usd_autorig.weights_band import keep_chain_bones, owner_parent_columns
+
+    # Owner columns: 0 hips, 1 chest (child of the hips), 2 head (of the chest), 3 arm (of the chest).
+    parents = owner_parent_columns(np.array([0, 1, 2, 3]), np.array([-1, 0, 1, 1]))
+    assert parents.tolist() == [-1, 0, 1, 1]
+    w = np.array([[0.0, 0.0, 1.0, 0.0]] * 2            # rows 0-1: the head's touching points
+                 + [[0.1, 0.6, 0.0, 0.3]] * 3          # rows 2-4: the torso's top under them
+                 + [[0.1, 0.3, 0.0, 0.6]])             # row 5: an armpit point, the arm's
+    point, corners, bary = np.array([0, 1, 5]), np.array([[2, 3, 4], [2, 3, 4], [0, 0, 1]]), np.full((3, 3), 1 / 3)
+    before = w.copy()
+    keep_chain_bones(w, point, corners, bary, parents)
+    assert np.allclose(w[:2], before[:2]) and np.allclose(w[2:5], [0.0, 1.0, 0.0, 0.0])
+    assert w[5].argmax() == 3 and np.isclose(w[5].sum(), 1.0)
+
+    def moved(rows, turned):  # the share of each row that a turn of these owners (and below) moves
+        return w[rows][:, turned].sum(axis=1)
+
+    descendants = {"arm": [3], "spine": [1, 2, 3], "head": [2]}
+    under = w[[2, 3, 4]].mean(axis=0)
+    for pose, opens in (("arm", False), ("spine", False), ("head", True)):
+        gap = abs(moved([0], descendants[pose])[0] - under[descendants[pose]].sum())
+        assert (gap > 0.5) == opens, pose
+    before_gap = abs(before[0, [3]].sum() - before[[2, 3, 4]].mean(axis=0)[[3]].sum())
+    assert before_gap > 0.2  # the arm's leak opened it before

@@ -36,7 +36,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .raycast import RayScene
-from .weights_band import close_touching_seams, related_owners
+from .weights_band import close_touching_seams, owner_parent_columns, related_owners
 from .weights_bones import rigger_bones
 from .weights_mesh import (  # noqa: F401  (re-exported: tests and the voxel method use them here)
     MIN_TRIANGLE_AREA, WELD_DISTANCE, _components, _non_degenerate, _outward_face_normals, _scene_normals,
@@ -242,7 +242,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
             if no_bone is None:
                 no_bone = loose_shells(points, tri, label, starts, ends)
             close_touching_seams(points, tri, label, w, fixed, _body_joint(positions, owner, names), no_bone,
-                                 related_owners(owners, parents), seams)
+                                 related_owners(owners, parents), seams, owner_parent_columns(owners, parents))
 
     cols, weights = _top_influences(w, p, max_influences)
     # Padding slots (weight 0) point at joint 0 rather than at whatever joint was dropped there.

@@ -20,7 +20,9 @@ fading out over 1 % of height) 3.44 % (89.0 %); that band joining every touching
 leading, 2.06 % (88.7 %, before weights_template.between_legs); without closing seams 21.1 %
 (90.2 %).  Joining the articulations between parts that hold bones is what costs the agreement: on
 low-poly chibis and robots their touching points carry much of the surface, and the artists mostly
-let those seams open.
+let those seams open.  They are left open, but their touching points keep only the bones of the
+joint's chain (keep_chain_bones), so they open only where that joint turns: 5.47 % still, at
+KayKit_Mannequin 3.22 -> 0.00 %, coarse 90.06 %.
 """
 
 from __future__ import annotations
@@ -120,7 +122,8 @@ def settle_rigid_followers(label, w, fixed, loose, parent, point, corners, bary,
     return changed
 
 
-def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, related=None, which="all"):
+def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, related=None, which="all",
+                         owner_parents=None):
     """Close the seams between touching shells that should move together (module docstring), in place
     on the solved weights ``w`` (points, owners); returns the contact count joined.
 
@@ -130,7 +133,9 @@ def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, re
     body's shell by; ``related`` (owners, owners) bool: related_owners.  ``which``: "all" such seams,
     or only "loose" ones, where one side holds no bone (hair, clothes, a hood's or a robot's pieces):
     the seams between two parts holding bones (a chibi's head on its torso, an arm sunk into the
-    body) are articulations, where closing them costs agreement with the artists (module docstring)."""
+    body) are articulations, where closing them costs agreement with the artists (module docstring);
+    with ``owner_parents`` (owner_parent_columns), their touching points keep only the bones of the
+    joint's chain (keep_chain_bones)."""
     if len(tri) == 0:
         return 0
     loose = np.zeros(label.max() + 1, dtype=bool) if loose is None else loose
@@ -145,20 +150,103 @@ def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, re
     own, under = w[point].argmax(axis=1), np.einsum("pk,pkj->pj", bary, w[corners]).argmax(axis=1)
     if related is not None:
         joined |= related[own, under]
+    closed = joined.copy()
     if which == "loose":
-        joined &= loose[a] | loose[b]
+        closed &= loose[a] | loose[b]
         # A rigid piece holding no bone stays rigid (below), so on a part that holds bones it joins
         # only the surface of its own bone: one that kept a bone of its own beside the surface's (a
         # robot's shoulder ball on the chest) is an articulation too, and the surface around it would
         # take its bone (RobotExpressive's agreement 94.0 -> 96.1 %, its closed seams 3.7 -> 5.0 %).
         piece = (np.bincount(label, weights=fixed, minlength=len(parent)) > 0) & loose
-        joined &= ~(((piece[a] & ~loose[b]) | (piece[b] & ~loose[a])) & (own != under))
+        closed &= ~(((piece[a] & ~loose[b]) | (piece[b] & ~loose[a])) & (own != under))
     # A rigid piece holding no bone (settled above: a prop in the hand, an ear piece) stays rigid, the
     # surface under it takes its weights; rigid parts holding a bone meet halfway (kept rigid too, the
     # seams the artists keep closed opened 1.2 -> 5.5 % of height with "all", at an earlier step).
-    j = np.flatnonzero(joined)
+    # The seams left open are articulations: there only the bones of the joint's chain stay (first,
+    # so the seams closed next meet the weights it leaves).
+    k = np.flatnonzero(joined & ~closed)
+    if owner_parents is not None and len(k):
+        keep_chain_bones(w, point[k], corners[k], bary[k], owner_parents)
+    j = np.flatnonzero(closed)
     close_seams(w, point[j], corners[j], bary[j], fixed & loose[label])
     return len(j)
+
+
+def keep_chain_bones(w, point, corners, bary, owner_parents):
+    """At an articulation (two touching parts that each hold a bone: a chibi's head on its torso, a
+    robot's or a blocky character's limb pieces), the touching points on both sides keep only the
+    bones on the chain between the two sides' bones (the bones that dominate the point and the
+    surface under it), besides their own strongest bone; the weight other bones leaked to them
+    by diffusion goes to the point's own strongest bone.  The seam then opens only where the joints
+    of that chain turn, as the artists' rigs let it, and stays shut when the spine twists or the
+    arm beside a chibi's head is raised.  A point keeps its dominant bone, so no point's segment
+    changes; a point touching several parts keeps the bones common to all their chains.  In place
+    on ``w`` (points, owners); ``owner_parents`` (owners,): each owner's parent column, -1 at a
+    root (owner_parent_columns).
+
+    Measured (benchmarks/weights.py, the seams the artists' rigs keep closed): KayKit_Mannequin
+    3.22 -> 0.00 %, KayKit_Knight 1.97 -> 0.60 %, KayKit_Barbarian 1.50 -> 0.71 %, Quaternius_Cowboy
+    0.37 -> 0.00 %, Quaternius_Female_Casual 0.16 -> 0.02 % of height; coarse agreement 90.07 ->
+    90.06 % (the loose seams closed after it meet other weights: KayKit_Knight 94.3 -> 94.1 %; run
+    after them instead, it reopens the seams they closed, a neck under its hair), deformation 0.482
+    -> 0.481 %.  Dropping the foreign bones from the whole shell's contacts by the shell's dominant bone instead
+    (the body's is the hips, whose chain reaches every spine bone) closed less (KayKit_Mannequin
+    0.69 %); letting a point lose its dominant bone too cost CryptovoxelsAvatar 1.8 points of
+    agreement (its chest points beside a shoulder piece took the clavicle)."""
+    if len(point) == 0:
+        return w
+    own = w[point].argmax(axis=1)
+    under = np.einsum("pk,pkj->pj", bary, w[corners]).argmax(axis=1)
+    ancestors = _ancestor_matrix(owner_parents)
+    pairs, pair_of = np.unique(np.c_[own, under], axis=0, return_inverse=True)
+    pair_of = pair_of.ravel()
+    x, y = pairs[:, 0], pairs[:, 1]
+    common = ancestors[x] & ancestors[y]
+    depth = ancestors.sum(axis=1)
+    meet = np.where(common, depth[None, :], -1).argmax(axis=1)  # the deepest common ancestor
+    chain = ancestors[x] ^ ancestors[y]
+    chain[np.arange(len(pairs)), meet] = True
+    chain[np.arange(len(pairs)), x] = chain[np.arange(len(pairs)), y] = True
+    allowed = np.ones(w.shape, dtype=bool)
+    np.logical_and.at(allowed, point, chain[pair_of])
+    side, corner = np.nonzero(bary > 0)
+    np.logical_and.at(allowed, corners[side, corner], chain[pair_of[side]])
+    rows = np.flatnonzero(~allowed.all(axis=1))
+    strongest = w[rows].argmax(axis=1)
+    allowed[rows, strongest] = True
+    kept = np.where(allowed[rows], w[rows], 0.0)
+    # What the foreign bones held goes to the point's strongest bone, not spread over the chain (a
+    # torso point that took a trace of the arm beside it keeps only that trace).
+    kept[np.arange(len(rows)), strongest] += w[rows].sum(axis=1) - kept.sum(axis=1)
+    w[rows] = kept
+    return w
+
+
+def _ancestor_matrix(owner_parents):
+    """(O, O) bool: [i, j] when owner j is owner i or one of its ancestors."""
+    n = len(owner_parents)
+    out = np.eye(n, dtype=bool)
+    at = np.asarray(owner_parents, dtype=np.int64).copy()
+    for _ in range(n):
+        live = at >= 0
+        if not live.any():
+            break
+        out[np.flatnonzero(live), at[live]] = True
+        at = np.where(live, np.asarray(owner_parents)[np.maximum(at, 0)], -1)
+    return out
+
+
+def owner_parent_columns(owners, parents):
+    """(O,) the column (in ``owners``) of each owner's nearest ancestor that is an owner, -1 for none."""
+    parents = np.asarray(parents)
+    col = {int(j): c for c, j in enumerate(owners)}
+    out = np.full(len(owners), -1, dtype=np.int64)
+    for c, j in enumerate(owners):
+        k = int(parents[int(j)])
+        while k >= 0 and k not in col:
+            k = int(parents[k])
+        out[c] = col.get(k, -1)
+    return out
 
 
 def related_owners(owners, parents, hops=2):
