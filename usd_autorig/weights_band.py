@@ -22,7 +22,10 @@ leading, 2.06 % (88.7 %, before weights_template.between_legs); without closing 
 low-poly chibis and robots their touching points carry much of the surface, and the artists mostly
 let those seams open.  They are left open, but their touching points keep only the bones of the
 joint's chain (keep_chain_bones), so they open only where that joint turns: 5.47 % still, at
-KayKit_Mannequin 3.22 -> 0.00 %, coarse 90.06 %.
+KayKit_Mannequin 3.22 -> 0.00 %, coarse 90.06 %.  What stays open where the artists keep it shut is
+a piece at a joint that the artist moves with the other bone (a robot's shoulder ball with the
+clavicle, its hip balls with the body, CryptovoxelsAvatar's thigh's lower end with the shin), and
+torso pieces of a robot whose artist weights the whole torso to one bone above the spine.
 """
 
 from __future__ import annotations
@@ -134,8 +137,8 @@ def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, re
     or only "loose" ones, where one side holds no bone (hair, clothes, a hood's or a robot's pieces):
     the seams between two parts holding bones (a chibi's head on its torso, an arm sunk into the
     body) are articulations, where closing them costs agreement with the artists (module docstring);
-    with ``owner_parents`` (owner_parent_columns), their touching points keep only the bones of the
-    joint's chain (keep_chain_bones)."""
+    with ``owner_parents`` (owner_parent_columns), the touching points of every seam left open keep
+    only the bones of the chain between its two sides (keep_chain_bones)."""
     if len(tri) == 0:
         return 0
     loose = np.zeros(label.max() + 1, dtype=bool) if loose is None else loose
@@ -162,9 +165,11 @@ def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, re
     # A rigid piece holding no bone (settled above: a prop in the hand, an ear piece) stays rigid, the
     # surface under it takes its weights; rigid parts holding a bone meet halfway (kept rigid too, the
     # seams the artists keep closed opened 1.2 -> 5.5 % of height with "all", at an earlier step).
-    # The seams left open are articulations: there only the bones of the joint's chain stay (first,
-    # so the seams closed next meet the weights it leaves).
-    k = np.flatnonzero(joined & ~closed)
+    # At the seams left open (articulations, limbs that merely touch) only the bones of the chain
+    # between the two sides stay (first, so the seams closed next meet the weights it leaves).  Only
+    # the articulations: KayKit_Barbarian's kept seams 0.71 % of height; every open seam (its upper
+    # arm against its big head): 0.46 %, KayKit_Knight 0.60 -> 0.63 %, nothing else changed.
+    k = np.flatnonzero(~closed)
     if owner_parents is not None and len(k):
         keep_chain_bones(w, point[k], corners[k], bary[k], owner_parents)
     j = np.flatnonzero(closed)
@@ -173,19 +178,20 @@ def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, re
 
 
 def keep_chain_bones(w, point, corners, bary, owner_parents):
-    """At an articulation (two touching parts that each hold a bone: a chibi's head on its torso, a
-    robot's or a blocky character's limb pieces), the touching points on both sides keep only the
+    """At a seam left open (an articulation, two touching parts that each hold a bone: a chibi's head
+    on its torso, a robot's or a blocky character's limb pieces; or two limbs that merely touch, an
+    arm against a big head), the touching points on both sides keep only the
     bones on the chain between the two sides' bones (the bones that dominate the point and the
     surface under it), besides their own strongest bone; the weight other bones leaked to them
     by diffusion goes to the point's own strongest bone.  The seam then opens only where the joints
-    of that chain turn, as the artists' rigs let it, and stays shut when the spine twists or the
-    arm beside a chibi's head is raised.  A point keeps its dominant bone, so no point's segment
+    of that chain turn, as the artists' rigs let it, and stays shut when the spine twists, the
+    arm beside a chibi's head is raised or the elbow of an arm touching the head bends.  A point keeps its dominant bone, so no point's segment
     changes; a point touching several parts keeps the bones common to all their chains.  In place
     on ``w`` (points, owners); ``owner_parents`` (owners,): each owner's parent column, -1 at a
     root (owner_parent_columns).
 
     Measured (benchmarks/weights.py, the seams the artists' rigs keep closed): KayKit_Mannequin
-    3.22 -> 0.00 %, KayKit_Knight 1.97 -> 0.60 %, KayKit_Barbarian 1.50 -> 0.71 %, Quaternius_Cowboy
+    3.22 -> 0.00 %, KayKit_Knight 1.97 -> 0.63 %, KayKit_Barbarian 1.50 -> 0.46 %, Quaternius_Cowboy
     0.37 -> 0.00 %, Quaternius_Female_Casual 0.16 -> 0.02 % of height; coarse agreement 90.07 ->
     90.06 % (the loose seams closed after it meet other weights: KayKit_Knight 94.3 -> 94.1 %; run
     after them instead, it reopens the seams they closed, a neck under its hair), deformation 0.482
