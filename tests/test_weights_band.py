@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from test_weights import (NAMES, PARENTS, T_ARMS, check_valid, compute_weights, concatenate, contact_opening,
+from test_weights import (J, NAMES, PARENTS, T_ARMS, check_valid, compute_weights, concatenate, contact_opening,
                           humanoid, rotation_x, subtree_turn, tube)
 from usd_autorig.raycast import RayScene
 
@@ -109,3 +109,31 @@ def test_an_articulation_keeps_only_its_chain_bones_at_the_seam():
         assert (gap > 0.5) == opens, pose
     before_gap = abs(before[0, [3]].sum() - before[[2, 3, 4]].mean(axis=0)[[3]].sum())
     assert before_gap > 0.2  # the arm's leak opened it before
+
+
+def test_two_rigid_limb_pieces_meet_at_their_joint_and_stay_rigid_beyond_it():
+    """A blocky character's thigh and shin, two separate boxes meeting at the knee, each moving rigidly
+    with its bone: their touching points take the knee's blend, so bending the knee opens no seam
+    there, while the rest of each box stays wholly its bone's (weights_band.close_touching_seams)."""
+    from test_weights import box, rotation_x, subtree_turn
+
+    parts, pos = humanoid(T_ARMS)
+    knee = pos[J["LeftLeg"], 1]
+    # The shin a little narrower, its top just inside the thigh's bottom: touching, no shared point.
+    parts = {"torso": parts["torso"],
+             "thigh": box((0.05, knee, -0.04), (0.13, 0.465, 0.04)),
+             "shin": box((0.055, 0.05, -0.035), (0.125, knee + 0.001, 0.035))}
+    vertices, faces, slices = concatenate(parts)
+    scene = RayScene(vertices, faces)
+    sw = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene)
+    apart = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, seams="none")
+    check_valid(sw, len(vertices))
+    bend = subtree_turn(pos, "LeftLeg", rotation_x(-90))
+    closed = seam_gap_between(vertices, faces, sw, bend, "thigh", "shin", parts)
+    opened = seam_gap_between(vertices, faces, apart, bend, "thigh", "shin", parts)
+    assert closed < 0.005 and opened > 10 * closed  # issue 12: at most 0.5 % of height
+    for name, bone in (("thigh", "LeftUpLeg"), ("shin", "LeftLeg")):
+        rows = np.arange(len(vertices))[slices[name]]
+        away = rows[np.abs(vertices[rows, 1] - knee) > 0.01]
+        assert len(away) > 20
+        assert np.all(sw.indices[away, 0] == J[bone]) and np.all(sw.weights[away, 0] == 1.0)

@@ -42,7 +42,8 @@ from .weights_mesh import (  # noqa: F401  (re-exported: tests and the voxel met
     MIN_TRIANGLE_AREA, WELD_DISTANCE, _components, _non_degenerate, _outward_face_normals, _scene_normals,
     _vertex_normals, _weld)
 from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid
-from .weights_template import HANGING_SHARE, between_legs, clavicle_owner, hip_owner, owner_axes, rigid_units, trunk_bones
+from .weights_template import (HANGING_SHARE, between_legs, clavicle_owner, hip_owner, limb_owners, owner_axes,
+                               rigid_units, trunk_bones)
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
 from .weights_mirror import symmetrize
 from .weights_voxel import compute_voxel_weights
@@ -242,7 +243,8 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
             if no_bone is None:
                 no_bone = loose_shells(points, tri, label, starts, ends)
             close_touching_seams(points, tri, label, w, fixed, _body_joint(positions, owner, names), no_bone,
-                                 related_owners(owners, parents), seams, owner_parent_columns(owners, parents))
+                                 related_owners(owners, parents), seams, owner_parent_columns(owners, parents),
+                                 limb_owners(names, owners))
 
     cols, weights = _top_influences(w, p, max_influences)
     # Padding slots (weight 0) point at joint 0 rather than at whatever joint was dropped there.

@@ -126,7 +126,7 @@ def settle_rigid_followers(label, w, fixed, loose, parent, point, corners, bary,
 
 
 def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, related=None, which="all",
-                         owner_parents=None):
+                         owner_parents=None, limb=None):
     """Close the seams between touching shells that should move together (module docstring), in place
     on the solved weights ``w`` (points, owners); returns the contact count joined.
 
@@ -138,7 +138,8 @@ def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, re
     the seams between two parts holding bones (a chibi's head on its torso, an arm sunk into the
     body) are articulations, where closing them costs agreement with the artists (module docstring);
     with ``owner_parents`` (owner_parent_columns), the touching points of every seam left open keep
-    only the bones of the chain between its two sides (keep_chain_bones)."""
+    only the bones of the chain between its two sides (keep_chain_bones); ``limb`` (owners,) bool:
+    the limb bones, whose rigid pieces meet halfway where they touch at their joint."""
     if len(tri) == 0:
         return 0
     loose = np.zeros(label.max() + 1, dtype=bool) if loose is None else loose
@@ -165,6 +166,17 @@ def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, re
     # A rigid piece holding no bone (settled above: a prop in the hand, an ear piece) stays rigid, the
     # surface under it takes its weights; rigid parts holding a bone meet halfway (kept rigid too, the
     # seams the artists keep closed opened 1.2 -> 5.5 % of height with "all", at an earlier step).
+    if owner_parents is not None and limb is not None:
+        # Two rigid limb pieces meeting at their joint (a voxel character's thigh and knee pieces, a
+        # robot's upper arm and forearm) meet halfway at the contact, the joint's blend of parent and
+        # child, and stay rigid beyond it: CryptovoxelsAvatar's kept seams 5.47 -> 2.70 % of height
+        # (its knee), coarse agreement 87.9 -> 88.3 %, Quaternius_Robot 95.0 -> 94.9 %,
+        # RobotExpressive 96.1 -> 95.9 %, mean 90.06 % unchanged.  With only one side rigid (an arm
+        # piece on a chibi's body): mean 89.96 %, KayKit_Mannequin 91.9 -> 91.2 %.  Limbs only: a
+        # chibi's rigid head on its rigid torso (a rigger's skeleton, where nothing lies between)
+        # is an articulation its artist lets open (--skin-only coarse 86.7 -> 86.4 % with it).
+        pieces = fixed[point] & fixed[corners].all(axis=1) & ~loose[a] & ~loose[b] & limb[own] & limb[under]
+        closed |= joined & pieces & ((owner_parents[own] == under) | (owner_parents[under] == own))
     # At the seams left open (articulations, limbs that merely touch) only the bones of the chain
     # between the two sides stay (first, so the seams closed next meet the weights it leaves).  Only
     # the articulations: KayKit_Barbarian's kept seams 0.71 % of height; every open seam (its upper

@@ -31,6 +31,17 @@ def trunk_bones(owner, names):
     return np.flatnonzero([leaf[o] in TRUNK for o in owner])
 
 
+def limb_owners(names, owners):
+    """(O,) bool: owners that are template limb bones (arms, legs: not the trunk and head); all False
+    for a skeleton with other names (a rigger's, ``--skin-only``)."""
+    from .template import JOINT_NAMES
+
+    if names is None:
+        return np.zeros(len(owners), dtype=bool)
+    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    return np.array([leaf[j] in JOINT_NAMES and leaf[j] not in TRUNK for j in owners], dtype=bool)
+
+
 def rigid_units(names, owners):
     """Bone groups that move a separate shell together (weights_contact.make_rigid): a head modelled
     apart (a chibi's, a helmet) has no neck to bend, it turns with the head over neck and head."""
