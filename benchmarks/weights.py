@@ -5,7 +5,8 @@
 Rigs every character that has a NAME.weights.npz (or, with ``--skin-only``, binds to the artist's own
 joints instead of ours), computes weights with ``--method`` and scores them
 (benchmarks/weights_score.py): coarse agreement of the dominant bone's segment, area-weighted; the
-deformation error in six poses (mean, 95th percentile, % of height); the seam gap between shells
+deformation error in six poses (mean, 95th percentile, % of height; and split by cause,
+deformation_split: the weights' share, the joints'); the seam gap between shells
 that touch at rest (ours, and the artist's own for reference); unweighted vertices.  Also the older
 fine-segment overlap (benchmarks/weights_overlap.py).  Exit code 1 if a character failed.
 """
@@ -96,6 +97,32 @@ def prepare(asset: common.Asset, joints: dict, skin_only: bool):
             time.perf_counter() - start)
 
 
+def deformation_split(vertices, height, up, forward, ours: S.RigSide, o_idx, o_w, artist: S.RigSide, a_idx, a_w,
+                      scored) -> dict:
+    """Where the deformation error comes from, in the scorer's poses (% of height, means over poses and
+    vertices): ``deform_weights``, both rigs' weights turned about the artist's joint (the weights
+    alone), also by body part (weights_score.moved_share_by_role); ``deform_joints``, the artist's
+    weights turned about each rig's own joint (the joints' positions alone)."""
+    out = {"weights": [], "weights_role": [], "joints": []}
+    for _, role, degrees, kind, toward in S.POSES:
+        axis = S.pose_axis(artist, role, kind, toward, up, forward)
+        if axis is None or role not in ours.role_joint:
+            continue
+        rot = S._rotation(axis, degrees)
+        theirs, mine = artist.positions[artist.role_joint[role]], ours.positions[ours.role_joint[role]]
+
+        def apart(a_share, b_share, a_pivot, b_pivot):
+            return (np.linalg.norm(S.pose_points(vertices, a_share, rot, a_pivot) - S.pose_points(vertices, b_share, rot, b_pivot),
+                                   axis=1)[scored] / height * 100)
+
+        art = S.moved_share(artist, role, a_idx, a_w)
+        out["weights"].append(apart(S.moved_share(ours, role, o_idx, o_w), art, theirs, theirs))
+        out["weights_role"].append(apart(S.moved_share_by_role(ours, role, o_idx, o_w),
+                                         S.moved_share_by_role(artist, role, a_idx, a_w), theirs, theirs))
+        out["joints"].append(apart(art, art, mine, theirs))
+    return {f"deform_{k}": float(np.concatenate(v).mean()) if v else float("nan") for k, v in out.items()}
+
+
 def evaluate(asset: common.Asset, method: str = "heat", skin_only: bool = False) -> dict:
     """Weight and score one character; never raises: ``status`` is ok, failed (an AutoRigError) or
     crashed (anything else, traceback to stderr)."""
@@ -120,6 +147,8 @@ def evaluate(asset: common.Asset, method: str = "heat", skin_only: bool = False)
         touch = S.touching_pairs(verts, faces, S.shells(verts, faces, height), height)
         row.update(S.deformation(verts, faces, height, common.up_vector(joints), common.forward_vector(joints),
                                  ours, sw.indices, sw.weights, artist, a_idx, a_w, has_truth, touch))
+        row.update(deformation_split(verts, height, common.up_vector(joints), common.forward_vector(joints), ours,
+                                     sw.indices, sw.weights, artist, a_idx, a_w, has_truth))
         row["unweighted"] = S.unweighted(sw.indices, sw.weights)
     except AutoRigError as exc:
         return {**row, "status": "failed", "error": f"{type(exc).__name__}: {exc}"}
@@ -148,6 +177,8 @@ def summarise(rows: list[dict], skipped: list[str]) -> dict:
         "coarse_min_name": min(ok, key=lambda r: r["coarse"])["name"] if ok else None,
         "deform_mean": mean("deform_mean"), "deform_p95": mean("deform_p95"),
         "deform_role_mean": mean("deform_role_mean"), "deform_role_p95": mean("deform_role_p95"),
+        "deform_weights": mean("deform_weights"), "deform_weights_role": mean("deform_weights_role"),
+        "deform_joints": mean("deform_joints"),
         "seam_gap_max": extreme("seam_gap", np.max), "artist_seam_gap_max": extreme("artist_seam_gap", np.max),
         "kept_seam_gap_max": extreme("kept_seam_gap", np.max),
         "kept_seam_gap_max_name": max(ok, key=lambda r: r["kept_seam_gap"])["name"] if ok else None,
@@ -190,7 +221,9 @@ def print_table(rows: list[dict], summary: dict, title: str = "", out=None) -> N
     if s["scored"]:
         print(f"{s['scored']} characters: coarse mean {fmt(s['coarse'] * 100)} %, min {fmt(s['coarse_min'] * 100)} % "
               f"({s['coarse_min_name']}); deformation mean {fmt(s['deform_mean'], '.3f')} %, p95 {fmt(s['deform_p95'], '.2f')} % "
-              f"(by body part {fmt(s['deform_role_mean'], '.3f')} %, {fmt(s['deform_role_p95'], '.2f')} %); "
+              f"(by body part {fmt(s['deform_role_mean'], '.3f')} %, {fmt(s['deform_role_p95'], '.2f')} %; from the weights "
+              f"{fmt(s['deform_weights'], '.3f')} %, by body part {fmt(s['deform_weights_role'], '.3f')} %, from the joints "
+              f"{fmt(s['deform_joints'], '.3f')} %); "
               f"seam gap max {fmt(s['seam_gap_max'], '.2f')} % (artist's {fmt(s['artist_seam_gap_max'], '.2f')} %), "
               f"kept seams {fmt(s['kept_seam_gap_max'], '.2f')} % ({s['kept_seam_gap_max_name']}); "
               f"unweighted {s['unweighted']}; overlap {fmt(s['overlap'], '.3f')}; weights {fmt(s['time_s'], '.2f')} s mean", file=out)

@@ -143,3 +143,21 @@ def test_a_foot_hung_from_the_root_moves_with_the_knee_by_body_part():
     np.testing.assert_allclose(S.moved_share_by_role(rig, "l_knee", idx, w), [1.0, 1.0])
     np.testing.assert_allclose(S.moved_share_by_role(rig, "l_hip", idx, w), [1.0, 1.0])
     np.testing.assert_allclose(S.moved_share_by_role(rig, "l_elbow", idx, w), [0.0, 0.0])
+
+
+def test_deformation_split_tells_the_weights_from_the_joints():
+    """The same weights on a knee moved down: the error is the joints' alone; the same knee with the
+    shin's weights on the thigh: the weights' alone (benchmarks/weights.deformation_split)."""
+    left = _two_bone_rig()  # on the right side: the scorer bends the right knee
+    artist = S.RigSide(left.names, left.parents, left.positions * [-1, 1, 1], ("hips", "r_hip", "r_knee"),
+                       {"hips": 0, "r_hip": 1, "r_knee": 2})
+    low_knee = S.RigSide(artist.names, artist.parents, artist.positions - [[0, 0, 0], [0, 0, 0], [0, 0.1, 0]],
+                         artist.joint_role, artist.role_joint)
+    verts = np.array([[-0.1, 0.3, 0.0], [-0.1, 0.2, 0.0]])  # two shin points
+    idx, w = np.array([[2], [2]]), np.array([[1.0], [1.0]])
+    up, fwd, scored = np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), np.ones(2, bool)
+    joints = W.deformation_split(verts, 1.0, up, fwd, low_knee, idx, w, artist, idx, w, scored)
+    assert joints["deform_joints"] > 1 and joints["deform_weights"] == pytest.approx(0, abs=1e-12)
+    thigh = np.array([[1], [1]])
+    weights = W.deformation_split(verts, 1.0, up, fwd, artist, thigh, w, artist, idx, w, scored)
+    assert weights["deform_weights"] > 1 and weights["deform_joints"] == pytest.approx(0, abs=1e-12)
