@@ -615,3 +615,21 @@ def test_a_point_between_the_legs_goes_to_the_hips(monkeypatch):
     monkeypatch.setattr(weights_template, "BETWEEN_LEGS", 0.0)
     torn = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene)
     assert np.isin(torn.indices[rows, 0], [J["LeftUpLeg"], J["RightUpLeg"]]).mean() > 0.8  # without the rule
+
+
+def test_the_belly_between_the_hips_and_spine_joints_turns_with_the_spine(t_pose):
+    """The torso's front between the hips joint and the spine's is the spine's (its bone from the hips
+    is the spine's: weights_template.spine_segment_owner), so twisting the spine turns it, while the
+    pelvis below the hips joint stays the hips'; the hips owning that bone, it stayed behind."""
+    vertices, faces, slices, pos, scene, sw = t_pose
+    torso = np.arange(len(vertices))[slices["torso"]]
+    y = vertices[torso, 1]
+    front = vertices[torso, 2] > 0.07
+    belly = torso[front & (y > pos[J["Hips"], 1] + 0.01) & (y < pos[J["Spine"], 1] - 0.01) & (np.abs(vertices[torso, 0]) < 0.04)]
+    assert len(belly) > 3
+    hips_owned = dense(compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, spine=False))
+    ours = dense(sw)
+    assert (ours[belly].argmax(axis=1) == J["Spine"]).mean() > 0.9
+    assert (hips_owned[belly].argmax(axis=1) == J["Hips"]).mean() > 0.9
+    spine_and_above = [j for j in range(len(NAMES)) if j != J["Hips"] and not NAMES[j].endswith(("UpLeg", "Leg", "Foot", "ToeBase", "Toe_End"))]
+    assert ours[belly][:, spine_and_above].sum(axis=1).min() > hips_owned[belly][:, spine_and_above].sum(axis=1).max()

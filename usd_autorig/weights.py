@@ -43,7 +43,7 @@ from .weights_mesh import (  # noqa: F401  (re-exported: tests and the voxel met
     _vertex_normals, _weld)
 from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid
 from .weights_template import (HANGING_SHARE, between_legs, clavicle_owner, hip_owner, limb_owners, owner_axes,
-                               rigid_units, trunk_bones)
+                               rigid_units, spine_segment_owner, trunk_bones)
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
 from .weights_mirror import symmetrize
 from .weights_voxel import compute_voxel_weights
@@ -112,7 +112,7 @@ def bone_segments(positions, parents, names=None):
 def compute_weights(vertices, faces, positions, parents, names=None, scene: RayScene | None = None,
                     max_influences: int = 4, laplacian: str = "cotan", contacts: bool = False,
                     rigid: bool = True, clavicle: bool = True, layers: bool = True, bones: str = "template",
-                    seams: str = "loose", hips: bool = True, mirror: bool = False) -> SkinWeights:
+                    seams: str = "loose", hips: bool = True, mirror: bool = False, spine: bool = True) -> SkinWeights:
     """Bone-heat skin weights (Baran & Popovic 2007) for every vertex, top ``max_influences`` joints.
 
     ``vertices`` are all bound points (N, 3) and ``faces`` (M, 3) their triangles, in the normalised
@@ -134,6 +134,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     ``mirror``: mirrored vertices share their weights (weights_mirror.symmetrize), off by default: on,
     coarse 90.1 -> 90.2 %, RiggedFigure 78.8 -> 81.1, Quaternius_Knight 82.5 -> 81.1, deformation 0.482 -> 0.483 %;
     on average a coin flip at each boundary vertex the two sides split on, not a better boundary.
+    ``spine``: the hips-to-spine bone is the spine's (weights_template.spine_segment_owner).
     """
     vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
@@ -148,6 +149,9 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         starts, ends, owner = rigger_bones(positions, parents, vertices, faces, names)
     if len(owner) == 0:
         raise ValueError("the skeleton has no bones")
+    body = _body_joint(positions, owner, names)  # the hips, which own the most bones before the next line
+    if spine and bones == "template":
+        owner = spine_segment_owner(owner, parents, names)
     owners, owner_col = np.unique(owner, return_inverse=True)  # the joints that get weight
     n = len(vertices)
     if n == 0:
@@ -215,7 +219,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     target = clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names if clavicle else None)
     if hips and bones == "template":
         target = hip_owner(points, seg, target, starts, ends, owner, owners, parents, names,
-                           _crotch_height(positions, owner, names, scene))
+                           _crotch_height(body, scene))
         target = between_legs(seg, seg_dist, target, owner, owners, parents, names)
     p = sp.csr_matrix(
         (share[rows], (rows, target[shared])), shape=(len(points), len(owners))
@@ -236,13 +240,13 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         if rigid:
             fixed = make_rigid(points, tri, label, w, rigid_units(names, owners),
                                owner_axes(positions, parents, names, owners),
-                               _body_joint(positions, owner, names))
+                               body)
         if coupling is not None:
             close_seams(w, *coupling, fixed)
         elif seams != "none":
             if no_bone is None:
                 no_bone = loose_shells(points, tri, label, starts, ends)
-            close_touching_seams(points, tri, label, w, fixed, _body_joint(positions, owner, names), no_bone,
+            close_touching_seams(points, tri, label, w, fixed, body, no_bone,
                                  related_owners(owners, parents), seams, owner_parent_columns(owners, parents),
                                  limb_owners(names, owners))
 
@@ -260,10 +264,9 @@ def _body_joint(positions, owner, names):
     return np.asarray(positions, dtype=np.float64)[np.bincount(owner).argmax()]
 
 
-def _crotch_height(positions, owner, names, scene):
+def _crotch_height(hips, scene):
     """Where the legs part: the first surface straight down from the hips joint (None without a scene
     or when nothing is hit)."""
-    hips = _body_joint(positions, owner, names)
     if scene is None or hips is None:
         return None
     hit = scene.first_hits(hips[None], np.array([[0.0, -1.0, 0.0]]), np.array([1.0]))
@@ -384,7 +387,7 @@ def _variant(**fixed):
 
 # The weight methods benchmarks/weights.py --method compares (all with compute_weights' signature).
 METHODS = {
-    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False, layers=False, seams="none", hips=False),  # as before issue 12
+    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False, layers=False, seams="none", hips=False, spine=False),
     "heat-open": _variant(seams="none"),
     "heat-contacts": _variant(contacts=True, seams="none"),
     "heat-seams": _variant(seams="all"),
@@ -393,4 +396,5 @@ METHODS = {
     "voxel": compute_voxel_weights,
     "heat-rigger": _variant(bones="rigger"),
     "heat-mirror": _variant(mirror=True),
+    "heat-hips-belly": _variant(spine=False),  # the belly between the hips and spine joints the hips'
 }

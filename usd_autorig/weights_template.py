@@ -42,6 +42,34 @@ def limb_owners(names, owners):
     return np.array([leaf[j] in JOINT_NAMES and leaf[j] not in TRUNK for j in owners], dtype=bool)
 
 
+# The template joint that owns its bone from its parent, the hips (spine_segment_owner).
+SPINE = "Spine"
+
+
+def spine_segment_owner(owner, parents, names):
+    """(B,) bone owners (weights.bone_segments: one bone per child joint, in child order) with the bone
+    from the hips joint up to the spine joint given to the spine rather than to the hips.  The belly
+    between the two joints turns with the spine, as artists paint it (their spine's weights begin at
+    the hips joint), and the hips keep the pelvis: their bones to the thighs.  Measured
+    (benchmarks/weights.py): coarse 90.06 -> 90.39 % (Quaternius_Alien 85.3 -> 89.3, Quaternius_Knight
+    82.5 -> 84.2, Quaternius_Goblin 84.5 -> 86.2, Quaternius_Cowboy 79.9 -> 80.2 %: with less heat
+    from the hips the pelvis' sides go to the thighs, as their artists paint them; KayKit_Barbarian
+    94.0 -> 93.5 %, whose artist paints them as hips), deformation 0.481 -> 0.477 % (KayKit_Knight's
+    spine twist: 0.312 -> 0.267 %; RobotExpressive 0.728 -> 0.756 %, whose artist's spine turns none
+    of the torso).  Unchanged without template names."""
+    if names is None:
+        return owner
+    parents = np.asarray(parents)
+    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    child = np.flatnonzero(parents >= 0)
+    if len(child) != len(owner):
+        return owner
+    owner = np.array(owner, copy=True)
+    belly = np.array([leaf[c] == SPINE for c in child], dtype=bool)
+    owner[belly] = child[belly]
+    return owner
+
+
 def rigid_units(names, owners):
     """Bone groups that move a separate shell together (weights_contact.make_rigid): a head modelled
     apart (a chibi's, a helmet) has no neck to bend, it turns with the head over neck and head."""
