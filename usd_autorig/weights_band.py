@@ -223,7 +223,8 @@ def keep_chain_bones(w, point, corners, bary, owner_parents):
     depth = ancestors.sum(axis=1)
     meet = np.where(common, depth[None, :], -1).argmax(axis=1)  # the deepest common ancestor
     chain = ancestors[x] ^ ancestors[y]
-    chain[np.arange(len(pairs)), meet] = True
+    linked = common.any(axis=1)  # two roots of a forest have no common ancestor
+    chain[np.flatnonzero(linked), meet[linked]] = True
     chain[np.arange(len(pairs)), x] = chain[np.arange(len(pairs)), y] = True
     allowed = np.ones(w.shape, dtype=bool)
     np.logical_and.at(allowed, point, chain[pair_of])
