@@ -112,8 +112,8 @@ def deformation_split(vertices, height, up, forward, ours: S.RigSide, o_idx, o_w
         theirs, mine = artist.positions[artist.role_joint[role]], ours.positions[ours.role_joint[role]]
 
         def apart(a_share, b_share, a_pivot, b_pivot):
-            return (np.linalg.norm(S.pose_points(vertices, a_share, rot, a_pivot) - S.pose_points(vertices, b_share, rot, b_pivot),
-                                   axis=1)[scored] / height * 100)
+            a = S.pose_points(vertices, a_share, rot, a_pivot)
+            return np.linalg.norm(a - S.pose_points(vertices, b_share, rot, b_pivot), axis=1)[scored] / height * 100
 
         art = S.moved_share(artist, role, a_idx, a_w)
         out["weights"].append(apart(S.moved_share(ours, role, o_idx, o_w), art, theirs, theirs))

@@ -625,11 +625,13 @@ def test_the_belly_between_the_hips_and_spine_joints_turns_with_the_spine(t_pose
     torso = np.arange(len(vertices))[slices["torso"]]
     y = vertices[torso, 1]
     front = vertices[torso, 2] > 0.07
-    belly = torso[front & (y > pos[J["Hips"], 1] + 0.01) & (y < pos[J["Spine"], 1] - 0.01) & (np.abs(vertices[torso, 0]) < 0.04)]
+    between = (y > pos[J["Hips"], 1] + 0.01) & (y < pos[J["Spine"], 1] - 0.01)
+    belly = torso[front & between & (np.abs(vertices[torso, 0]) < 0.04)]
     assert len(belly) > 3
     hips_owned = dense(compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, spine=False))
     ours = dense(sw)
     assert (ours[belly].argmax(axis=1) == J["Spine"]).mean() > 0.9
     assert (hips_owned[belly].argmax(axis=1) == J["Hips"]).mean() > 0.9
-    spine_and_above = [j for j in range(len(NAMES)) if j != J["Hips"] and not NAMES[j].endswith(("UpLeg", "Leg", "Foot", "ToeBase", "Toe_End"))]
-    assert ours[belly][:, spine_and_above].sum(axis=1).min() > hips_owned[belly][:, spine_and_above].sum(axis=1).max()
+    legs = ("UpLeg", "Leg", "Foot", "ToeBase", "Toe_End")
+    turned = [j for j in range(len(NAMES)) if j != J["Hips"] and not NAMES[j].endswith(legs)]  # by a spine twist
+    assert ours[belly][:, turned].sum(axis=1).min() > hips_owned[belly][:, turned].sum(axis=1).max()

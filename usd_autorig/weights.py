@@ -387,7 +387,7 @@ def _variant(**fixed):
 
 # The weight methods benchmarks/weights.py --method compares (all with compute_weights' signature).
 METHODS = {
-    "heat-plain": _variant(contacts=False, rigid=False, clavicle=False, layers=False, seams="none", hips=False, spine=False),
+    "heat-plain": _variant(rigid=False, clavicle=False, layers=False, seams="none", hips=False, spine=False),
     "heat-open": _variant(seams="none"),
     "heat-contacts": _variant(contacts=True, seams="none"),
     "heat-seams": _variant(seams="all"),

@@ -192,13 +192,14 @@ def close_touching_seams(points, tri, label, w, fixed, root=None, loose=None, re
 def keep_chain_bones(w, point, corners, bary, owner_parents):
     """At a seam left open (an articulation, two touching parts that each hold a bone: a chibi's head
     on its torso, a robot's or a blocky character's limb pieces; or two limbs that merely touch, an
-    arm against a big head), the touching points on both sides keep only the
-    bones on the chain between the two sides' bones (the bones that dominate the point and the
-    surface under it), besides their own strongest bone; the weight other bones leaked to them
-    by diffusion goes to the point's own strongest bone.  The seam then opens only where the joints
-    of that chain turn, as the artists' rigs let it, and stays shut when the spine twists, the
-    arm beside a chibi's head is raised or the elbow of an arm touching the head bends.  A point keeps its dominant bone, so no point's segment
-    changes; a point touching several parts keeps the bones common to all their chains.  In place
+    arm against a big head), the touching points on both sides keep only the bones on the chain
+    between the two sides' bones (the bones that dominate the point and the surface under it),
+    besides their own strongest bone; the weight other bones leaked to them by diffusion goes to
+    the point's own strongest bone.  The seam then opens only where the joints of that chain turn,
+    as the artists' rigs let it, and stays shut when the spine twists, the arm beside a chibi's head
+    is raised or the elbow of an arm touching the head bends.  A point keeps its dominant bone, so
+    no point's segment changes; a point touching several parts keeps the bones common to all their
+    chains.  In place
     on ``w`` (points, owners); ``owner_parents`` (owners,): each owner's parent column, -1 at a
     root (owner_parent_columns).
 
@@ -207,8 +208,8 @@ def keep_chain_bones(w, point, corners, bary, owner_parents):
     0.37 -> 0.00 %, Quaternius_Female_Casual 0.16 -> 0.02 % of height; coarse agreement 90.07 ->
     90.06 % (the loose seams closed after it meet other weights: KayKit_Knight 94.3 -> 94.1 %; run
     after them instead, it reopens the seams they closed, a neck under its hair), deformation 0.482
-    -> 0.481 %.  Dropping the foreign bones from the whole shell's contacts by the shell's dominant bone instead
-    (the body's is the hips, whose chain reaches every spine bone) closed less (KayKit_Mannequin
+    -> 0.481 %.  Dropping the foreign bones from the whole shell's contacts by the shell's dominant
+    bone instead (the body's is the hips, whose chain reaches every spine bone) closed less (KayKit_Mannequin
     0.69 %); letting a point lose its dominant bone too cost CryptovoxelsAvatar 1.8 points of
     agreement (its chest points beside a shoulder piece took the clavicle)."""
     if len(point) == 0:
