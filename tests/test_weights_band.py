@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from test_weights import (NAMES, PARENTS, T_ARMS, check_valid, compute_weights, concatenate, contact_opening,
+from test_weights import (J, NAMES, PARENTS, T_ARMS, check_valid, compute_weights, concatenate, contact_opening,
                           humanoid, rotation_x, subtree_turn, tube)
 from usd_autorig.raycast import RayScene
 
@@ -78,3 +78,62 @@ def test_hair_on_the_neck_keeps_its_seam_closed_by_default():
     closed = seam_gap_between(vertices, faces, kept, nod, "hair", "neck", parts)
     opened = seam_gap_between(vertices, faces, apart, nod, "hair", "neck", parts)
     assert closed < 0.001 and opened > 5 * closed
+
+
+def test_an_articulation_keeps_only_its_chain_bones_at_the_seam():
+    """A chibi's head (rigid on the head bone) on its torso, whose top took some of the arm and the
+    hips by diffusion: at the contact the torso keeps only the bones between the chest and the head,
+    so raising the arm or turning the spine no longer opens the seam, while nodding the head still
+    does (an articulation); a point keeps its own strongest bone (weights_band.keep_chain_bones)."""
+    from usd_autorig.weights_band import keep_chain_bones, owner_parent_columns
+
+    # Owner columns: 0 hips, 1 chest (child of the hips), 2 head (of the chest), 3 arm (of the chest).
+    parents = owner_parent_columns(np.array([0, 1, 2, 3]), np.array([-1, 0, 1, 1]))
+    assert parents.tolist() == [-1, 0, 1, 1]
+    w = np.array([[0.0, 0.0, 1.0, 0.0]] * 2            # rows 0-1: the head's touching points
+                 + [[0.1, 0.6, 0.0, 0.3]] * 3          # rows 2-4: the torso's top under them
+                 + [[0.1, 0.3, 0.0, 0.6]])             # row 5: an armpit point, the arm's
+    point, corners, bary = np.array([0, 1, 5]), np.array([[2, 3, 4], [2, 3, 4], [0, 0, 1]]), np.full((3, 3), 1 / 3)
+    before = w.copy()
+    keep_chain_bones(w, point, corners, bary, parents)
+    assert np.allclose(w[:2], before[:2]) and np.allclose(w[2:5], [0.0, 1.0, 0.0, 0.0])
+    assert w[5].argmax() == 3 and np.isclose(w[5].sum(), 1.0)
+
+    def moved(rows, turned):  # the share of each row that a turn of these owners (and below) moves
+        return w[rows][:, turned].sum(axis=1)
+
+    descendants = {"arm": [3], "spine": [1, 2, 3], "head": [2]}
+    under = w[[2, 3, 4]].mean(axis=0)
+    for pose, opens in (("arm", False), ("spine", False), ("head", True)):
+        gap = abs(moved([0], descendants[pose])[0] - under[descendants[pose]].sum())
+        assert (gap > 0.5) == opens, pose
+    before_gap = abs(before[0, [3]].sum() - before[[2, 3, 4]].mean(axis=0)[[3]].sum())
+    assert before_gap > 0.2  # the arm's leak opened it before
+
+
+def test_two_rigid_limb_pieces_meet_at_their_joint_and_stay_rigid_beyond_it():
+    """A blocky character's thigh and shin, two separate boxes meeting at the knee, each moving rigidly
+    with its bone: their touching points take the knee's blend, so bending the knee opens no seam
+    there, while the rest of each box stays wholly its bone's (weights_band.close_touching_seams)."""
+    from test_weights import box, rotation_x, subtree_turn
+
+    parts, pos = humanoid(T_ARMS)
+    knee = pos[J["LeftLeg"], 1]
+    # The shin a little narrower, its top just inside the thigh's bottom: touching, no shared point.
+    parts = {"torso": parts["torso"],
+             "thigh": box((0.05, knee, -0.04), (0.13, 0.465, 0.04)),
+             "shin": box((0.055, 0.05, -0.035), (0.125, knee + 0.001, 0.035))}
+    vertices, faces, slices = concatenate(parts)
+    scene = RayScene(vertices, faces)
+    sw = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene)
+    apart = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene, seams="none")
+    check_valid(sw, len(vertices))
+    bend = subtree_turn(pos, "LeftLeg", rotation_x(-90))
+    closed = seam_gap_between(vertices, faces, sw, bend, "thigh", "shin", parts)
+    opened = seam_gap_between(vertices, faces, apart, bend, "thigh", "shin", parts)
+    assert closed < 0.005 and opened > 10 * closed  # issue 12: at most 0.5 % of height
+    for name, bone in (("thigh", "LeftUpLeg"), ("shin", "LeftLeg")):
+        rows = np.arange(len(vertices))[slices[name]]
+        away = rows[np.abs(vertices[rows, 1] - knee) > 0.01]
+        assert len(away) > 20
+        assert np.all(sw.indices[away, 0] == J[bone]) and np.all(sw.weights[away, 0] == 1.0)
