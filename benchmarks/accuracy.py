@@ -60,8 +60,10 @@ from benchmarks.accuracy_report import (  # noqa: E402,F401
     _fmt,
     confidence_report,
     group_of,
+    print_breakdown,
     print_confidence,
     print_table,
+    role_breakdown,
     summarise,
 )
 
@@ -219,6 +221,8 @@ def main(argv=None) -> int:
     turned = f", turned {args.turn:g} degrees about up" if args.turn else ""
     print(f"predictor {args.predictor}, {len(rows)} characters from {directory}, runs {args.runs}{turned}")
     print_table(rows, summaries)
+    breakdown = role_breakdown(rows)
+    print_breakdown(breakdown)
     confidence = confidence_report(rows)
     print_confidence(confidence)
     if args.json:
@@ -231,6 +235,7 @@ def main(argv=None) -> int:
             "forward_agrees_deg": FORWARD_AGREES_DEG,
             "characters": rows,
             "summary": summaries,
+            "by_role": breakdown,
             "confidence": confidence,
         }
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

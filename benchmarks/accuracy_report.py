@@ -53,6 +53,29 @@ def summarise(rows: list[dict]) -> dict:
     }
 
 
+def role_breakdown(rows: list[dict]) -> dict[str, dict]:
+    """Which roles carry the overall mean: per role, the mean error over the rigs that score it and
+    its share of the overall mean (the overall mean is the mean of the characters' means, so a role
+    of a character scoring n roles weighs 1/n of that character; the shares sum to the mean)."""
+    ok = [r for r in rows if r["status"] == "ok" and r.get("errors")]
+    out: dict[str, dict] = {}
+    for role in template.CORE_ROLES:
+        errs = [r["errors"][role] for r in ok if role in r["errors"]]
+        if errs:
+            share = sum(r["errors"][role] / len(r["errors"]) for r in ok if role in r["errors"]) / len(ok)
+            out[role] = {"mean": float(np.mean(errs)), "rigs": len(errs), "share": float(share)}
+    return out
+
+
+def print_breakdown(breakdown: dict[str, dict], out=None) -> None:
+    out = sys.stdout if out is None else out
+    if not breakdown:
+        return
+    order = sorted(breakdown, key=lambda role: -breakdown[role]["share"])
+    print("by role, share of the overall mean (mean error over the rigs scoring it): " + ", ".join(
+        f"{SHORT[role]} {breakdown[role]['share']:.2f} ({breakdown[role]['mean']:.1f}%)" for role in order), file=out)
+
+
 def confidence_report(rows: list[dict]) -> dict | None:
     """How well the rigs' confidence predicts their error (rigged characters with a confidence).
 

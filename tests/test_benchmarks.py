@@ -101,6 +101,19 @@ def test_score_reports_missing_roles():
     assert "head" not in score["errors"] and score["mean"] == 0.0
 
 
+def test_role_breakdown_shares_sum_to_the_overall_mean(capsys):
+    # Two rigs: one scoring two roles, one scoring one; the overall mean is the mean of their means.
+    rows = [{"name": "A", "status": "ok", "errors": {"head": 2.0, "l_hip": 6.0}, "mean": 4.0},
+            {"name": "B", "status": "ok", "errors": {"head": 1.0}, "mean": 1.0},
+            {"name": "Refused", "status": "failed"}]
+    by_role = accuracy.role_breakdown(rows)
+    assert by_role["head"] == {"mean": 1.5, "rigs": 2, "share": pytest.approx((2.0 / 2 + 1.0) / 2)}
+    assert by_role["l_hip"]["share"] == pytest.approx(6.0 / 2 / 2) and by_role["l_hip"]["rigs"] == 1
+    assert sum(v["share"] for v in by_role.values()) == pytest.approx((4.0 + 1.0) / 2)
+    accuracy.print_breakdown(by_role)
+    assert capsys.readouterr().out.startswith("by role, share of the overall mean (mean error over the rigs scoring it): lHip 1.50 (6.0%)")
+
+
 def test_confidence_report_measures_how_low_confidence_predicts_error():
     from usd_autorig import confidence
 
