@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from usd_autorig.joints_arms import _hidden_entry
+from usd_autorig.joints_arms import _hidden_entry, _shoulder_depth
 from usd_autorig.raycast import RayScene
 
 
@@ -34,6 +34,48 @@ def test_the_entry_of_a_hidden_arm_is_inside_the_arm_not_the_torso(arm_z):
 def test_a_hidden_entry_outside_every_part_is_none():
     scene = _scene(TORSO)
     assert _hidden_entry(scene, np.array([[0.5, 0.4, 0.0]]), np.array([0.0, -1.0, 0.0])) is None
+
+
+# An arm along +x at shoulder height, its underside at 0.55 (radius 0.05), the armpit's cross-section at
+# x = 0.15 (the torso's side).
+ARM_RADIUS = 0.05
+ANCHOR = np.array([0.15, 0.55, 0.0])
+ENTRY = np.array([0.40, 0.60, 0.0])
+
+
+@pytest.mark.parametrize("lowered", [0.0, 30.0, 45.0, 70.0])
+def test_an_arm_of_one_skin_with_the_torso_turns_at_the_torsos_side(lowered):
+    """No wall across the arm's root (its inside opens into the torso's): the joint lies r tan(a) in
+    from the armpit's cross-section, the fold of an arm lowered by a (at most a radius)."""
+    scene = _scene([[-0.30, 0.55, -0.05], [0.60, 0.65, 0.05]])  # the arm's inside runs on past the root
+    a = np.radians(lowered)
+    out_dir = np.array([np.cos(a), -np.sin(a), 0.0])
+    depth = _shoulder_depth(scene, ENTRY, ENTRY - 0.25 * out_dir, out_dir, ARM_RADIUS)
+    assert depth == pytest.approx(ARM_RADIUS * min(np.tan(a), 1.0), abs=1e-9)
+
+
+def test_an_arm_pushed_into_a_torso_block_turns_a_radius_inside_it():
+    """The torso's wall runs across the arm's root (a tube pushed into a block): the joint is a radius
+    inside, in a T as lowered."""
+    scene = _scene([[-0.15, 0.30, -0.10], [0.15, 0.90, 0.10]], [[0.05, 0.55, -0.05], [0.60, 0.65, 0.05]])
+    assert _shoulder_depth(scene, ENTRY, ANCHOR, np.array([1.0, 0.0, 0.0]), ARM_RADIUS) == ARM_RADIUS
+
+
+@pytest.mark.parametrize("name, before", [("Quaternius_Alien", 6.3), ("Quaternius_Female_Casual", 5.5),
+                                          ("KayKit_Knight", 0.9)])
+def test_t_pose_shoulders_turn_where_the_body_says(shared_assets, name, before):
+    """In a T, one skin: the shoulder at the torso's side (Quaternius_Alien's and _Female_Casual's upper
+    arms were a radius inside it, 6.3 and 5.5 % of height off); a blocky torso the arms are pushed
+    into: a radius inside (KayKit's artist too)."""
+    from benchmarks import accuracy, common
+    from usd_autorig import pipeline
+    from usd_autorig.read import open_stage
+
+    asset = next(a for a in common.find_assets(shared_assets) if a.name == name)
+    result = pipeline.rig(open_stage(str(asset.usda)), pipeline.RigOptions(weights=False))
+    score = accuracy.score_character(asset.joints(), accuracy.predicted_roles(result))
+    for role in ("l_upperarm", "r_upperarm"):
+        assert score["errors"][role] <= max(2.5, 0.5 * before), score["errors"]
 
 
 def _rig_variant(shared_assets, name, degrees):

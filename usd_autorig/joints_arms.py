@@ -79,17 +79,45 @@ def _arm_chain(scene, sil, bmap, side):
         points = np.vstack([[top[0], top[1], depth], points])
     points = _extend(points, anchor, out_dir, at_start=True, min_gap=2 * STEP)
     points = _extend(points, tip3, out_dir, at_start=False, min_gap=2 * STEP)
-    # The shoulder joint is not at the armpit's cross-section but inside the shoulder, about one
-    # upper-arm radius further in (the humeral head sits medial to the axillary fold).  Where the
-    # arm lies against the body and a seam cut it free, the seam's top is no fold under the arm but
-    # where the contact ends, and lowered, the contact climbs the arm's inner side up to the joint:
-    # there the joint is the top's own cross-section.  Measured on the shared set's lowered copies
-    # whose arms were cut free (36 arms at 45, 70 and 80 degrees): the upper-arm joint 6.4 % of
-    # height from the artist's with the radius, 5.4 % without, 6.1 % a radius the other way.
+    # The shoulder joint is not at the armpit's cross-section but further in, by up to one
+    # upper-arm radius.  Where the arm lies against the body and a seam cut it free, the seam's top
+    # is no fold under the arm but where the contact ends, and lowered, the contact climbs the arm's
+    # inner side up to the joint: there the joint is the top's own cross-section.  Measured on the
+    # shared set's lowered copies whose arms were cut free (36 arms at 45, 70 and 80 degrees): the
+    # upper-arm joint 6.4 % of height from the artist's with the radius, 5.4 % without, 6.1 % a
+    # radius the other way.
     if side not in bmap.freed:
         radius = float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]]))
-        points = np.vstack([points[0] - radius * out_dir, points])
+        points = np.vstack([points[0] - _shoulder_depth(scene, entry, anchor, out_dir, radius) * out_dir, points])
     return Chain(points=points, slices=slices, stop_reason=outward.stop_reason), entry
+
+
+# Surfaces looked through along the arm's axis, in from its entry, for a wall across the arm's root
+# (a part's end, a sleeve's edge, a segment of a mannequin's arm may come first: a handful).
+_ROOT_LAYERS = 16
+
+
+def _shoulder_depth(scene, entry, anchor, out_dir, radius) -> float:
+    """How far in from the armpit's cross-section, along the arm, the shoulder joint lies.
+
+    On one skin, the arm's inside opens into the torso's and the arm turns about a point on the
+    torso's side: an arm of radius r lowered by an angle a from a T touches the side wall, its fold
+    (the armpit) r tan(a) out along the arm from that point (0 in a T, r at 45 degrees; lowered
+    further the arm lies against the body and the fold is where the contact ends: at most r).
+    Where the torso's wall runs across the arm's root instead (a surface met along the arm's axis
+    within a radius of the armpit's cross-section: a tube pushed into a block, the blocky chibis'
+    and the robots' arms), the arm turns about a point inside the block, a radius in, so that its
+    root stays inside the wall as it swings.  Measured on the 20 shared characters (in a T or an
+    A): a radius in everywhere 3.10 % mean error, this 2.99 % (Quaternius_Alien's upper arms 6.3 ->
+    2.0 %, _Female_Casual's 5.5 -> 2.1 %, the walled KayKit, Kenney and robot arms unchanged); the
+    lowered copies, at 45 degrees and below already a radius in, unchanged.
+    """
+    _, dist, _ = scene.all_hits(np.asarray(entry, float)[None], -out_dir[None], max_hits=_ROOT_LAYERS)
+    root = float((np.asarray(entry[:2]) - np.asarray(anchor[:2])) @ out_dir[:2])
+    if np.any(np.abs(dist - root) <= radius):
+        return radius
+    lowered = max(-float(out_dir[1]), 0.0) / max(float(np.hypot(out_dir[0], out_dir[2])), 1e-6)
+    return radius * min(lowered, 1.0)
 
 
 # Surfaces looked through along a ray for an arm hidden behind the torso's front (torso, arm, torso
