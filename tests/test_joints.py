@@ -17,6 +17,17 @@ def _heights(shared_assets, name):
     return y, result.diagnostics["crotch_height"]
 
 
+@pytest.mark.parametrize("name", ["KayKit_Rogue", "RobotExpressive"])
+def test_a_root_over_legs_that_go_on_inside_the_trunk_hangs_below_the_hip_joints(shared_assets, name):
+    """The legs go on up inside a coat or a robot's hip plates (a hidden crotch, 0.05-0.06 above the
+    silhouette's): the root carries the pelvis between, half way down the hidden stretch (its
+    artist's is 4-5 % of height below the hip joints; between them it was 4.1-5.0 % off)."""
+    y, crotch = _heights(shared_assets, name)
+    hip = 0.5 * (y["LeftUpLeg"] + y["RightUpLeg"])
+    assert hip - crotch >= 0.04, (hip, crotch)
+    assert y["Hips"] == pytest.approx(hip - 0.5 * (hip - crotch), abs=0.005)
+
+
 @pytest.mark.parametrize("name", ["CryptovoxelsAvatar", "Quaternius_Male_Casual"])
 def test_realistic_legs_turn_at_the_femoral_head_under_a_pelvis_root(shared_assets, name):
     y, crotch = _heights(shared_assets, name)

@@ -12,7 +12,8 @@ Everything here is in the normalised frame (x left, y up, z forward, feet on y =
   crotch by the share of the leg a real body has there (``template.HIP_JOINT`` over
   ``template.CROTCH``), and the Hips root at the pelvis centre above them; on a stylised body
   (short legs) where the leg meets the torso (the crotch, or where the legs meet under a skirt),
-  the Hips root between the hip joints.  See ``template.realism``.
+  the Hips root between the hip joints (lower, where the legs go on up inside the trunk's shell).
+  See ``template.realism``.
 - Torso, neck and head (the paper leaves them open): Hips between the hip joints; the neck is the
   narrowest stretch of the silhouette between the shoulders and the head top, its bottom the Neck
   joint (base of the neck) and its top the Head joint (base of the skull); Spine, Spine1 and Spine2
@@ -98,6 +99,14 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap) -> Placement:
     # On a realistic body the root is the pelvis centre, above the femoral heads.
     crotch_y = float(np.mean(crotch_heights))
     hips[1] += template.realism(crotch_y) * (template.PELVIS_CENTRE - template.HIP_JOINT) / template.CROTCH * crotch_y
+    # On a stylised body whose legs go on up inside the trunk's shell (a coat's hem, a robot's hip
+    # plates: a hidden crotch), the root carries the pelvis the legs turn inside: half way down
+    # the hidden stretch of leg, and never further below the hip joints than a real pelvis' centre
+    # lies above them (a long skirt's hem is no pelvis).  Measured: KayKit's roots 4.4-5.7 ->
+    # 1.7-2.2 % of height from the artist's, Quaternius_Robot's and RobotExpressive's 4.1-6.7 ->
+    # 2.0-5.1 %; the characters without a hidden crotch unchanged.
+    hidden = crotch_y - float(bmap.crotch[1])
+    hips[1] -= (1.0 - template.realism(crotch_y)) * min(0.5 * hidden, template.PELVIS_CENTRE - template.HIP_JOINT)
     joints["Hips"] = hips
 
     neck_y, head_y, neck_x, head_x = _neck_band(sil, bmap)
