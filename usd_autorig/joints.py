@@ -4,7 +4,8 @@ Everything here is in the normalised frame (x left, y up, z forward, feet on y =
 
 - Arms: the march starts inside the arm just outside the armpit, goes out to the hand tip and back
   in to the armpit's cross-section; the first barycenter is the shoulder joint (Arm), and elbow and
-  wrist split the chain by the template's bone-length ratios (the paper's method).
+  wrist split the chain by the template's bone-length ratios (the paper's method); an arm built
+  of rigid parts bends between them (``joints_arms.articulation``).
 - Legs: horizontal fans from just under the crotch down to the sole; the ankle where the slices
   start to reach forward into the foot (the instep), the knee halfway between hip and ankle (thigh
   and shank are of equal length: Drillis & Contini 0.245 H and 0.246 H).  The hip joint (UpLeg):
@@ -33,7 +34,7 @@ import numpy as np
 from . import template
 from .bodymap import SIDES, BodyMap
 from .errors import RigFailure
-from .joints_arms import _arm_chain, _wrist_from_slices, arm_region
+from .joints_arms import _arm_chain, _wrist_from_slices, arm_region, articulation
 from .joints_legs import _femoral_head, _hidden_crotch, _leg_chain, _leg_joints
 from .joints_march import BRIDGE, STEP
 from .joints_trunk import _core_depth, _neck_band, _torso_depth
@@ -71,7 +72,7 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap) -> Placement:
             wrist = ratios_arm.wrist * length
             notes.append(f"{side} wrist: no hand widening seen, placed by the template ratio")
         joints[f"{prefix}Arm"] = arm.points[0]
-        joints[f"{prefix}ForeArm"] = arm.at_length(ratios_arm.elbow_of_wrist * wrist)
+        joints[f"{prefix}ForeArm"] = arm.at_length(articulation(scene, arm, ratios_arm.elbow_of_wrist * wrist, wrist))
         joints[f"{prefix}Hand"] = arm.at_length(wrist)
         joints[f"{prefix}Hand_End"] = arm.points[-1]
 
