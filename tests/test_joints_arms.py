@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from usd_autorig.joints_arms import _hidden_entry, _shoulder_depth, articulation
+from usd_autorig.joints_arms import _hidden_entry, _shoulder_depth
 from usd_autorig.raycast import RayScene
 
 
@@ -76,33 +76,6 @@ def test_t_pose_shoulders_turn_where_the_body_says(shared_assets, name, before):
     score = accuracy.score_character(asset.joints(), accuracy.predicted_roles(result))
     for role in ("l_upperarm", "r_upperarm"):
         assert score["errors"][role] <= max(2.5, 0.5 * before), score["errors"]
-
-
-def _straight_arm(scene, x0=0.15, x1=0.75):
-    """A chain along +x at y 0.6 with its slices cast (as the march leaves them)."""
-    from usd_autorig.slices import Chain, cast_slice
-
-    points = np.column_stack([np.linspace(x0, x1, 31), np.full(31, 0.6), np.zeros(31)])
-    slices = tuple(cast_slice(scene, p, np.array([1.0, 0.0, 0.0])) for p in points)
-    return Chain(points=points, slices=slices)
-
-
-@pytest.mark.parametrize("boundary", [0.36, 0.42, 0.50])
-def test_an_arm_of_rigid_parts_bends_between_them(boundary):
-    """An upper-arm part and a forearm part meeting at x = boundary: the elbow goes to their joint,
-    anywhere within the window around the ratio's (0.56 of shoulder to wrist, here x 0.45)."""
-    scene = _scene([[0.15, 0.56, -0.04], [boundary, 0.64, 0.04]], [[boundary + 0.01, 0.55, -0.05], [0.75, 0.65, 0.05]])
-    arm = _straight_arm(scene)
-    s = articulation(scene, arm, 0.30, 0.54)  # the ratio's elbow at x 0.45, the wrist at 0.69
-    assert arm.at_length(s)[0] == pytest.approx(boundary, abs=0.011)
-
-
-def test_an_arm_of_one_skin_keeps_the_ratios_elbow():
-    scene = _scene([[0.15, 0.56, -0.04], [0.75, 0.64, 0.04]])
-    assert articulation(scene, _straight_arm(scene), 0.30, 0.54) == 0.30
-    # A joint between parts beyond the window (a glove's cuff near the wrist) is not the elbow.
-    scene = _scene([[0.15, 0.56, -0.04], [0.64, 0.64, 0.04]], [[0.65, 0.55, -0.05], [0.75, 0.65, 0.05]])
-    assert articulation(scene, _straight_arm(scene), 0.30, 0.54) == 0.30
 
 
 @pytest.mark.parametrize("name", ["Quaternius_Robot", "RobotExpressive"])

@@ -100,3 +100,17 @@ def test_the_hidden_crotch_is_found_from_inside_the_thigh_under_a_skirt():
     assert found == pytest.approx(0.46, abs=0.03)
     # Where the silhouette's crotch is the real one, it stays.
     assert _hidden_crotch(scene, np.array([0.08, 0.2, 0.0]), crotch_y=0.45) == pytest.approx(0.45)
+
+
+@pytest.mark.parametrize("name", ["CryptovoxelsAvatar", "Quaternius_Skeleton"])
+def test_knees_of_legs_built_of_pieces_are_between_the_pieces(shared_assets, name):
+    """CryptovoxelsAvatar's knee pieces and the skeleton's bones: the knee where the thigh's part
+    meets the shin's (3.9 and 2.5-2.6 % of height off by the table's ratio)."""
+    from benchmarks import accuracy, common
+    from usd_autorig import pipeline
+    from usd_autorig.read import open_stage
+
+    asset = next(a for a in common.find_assets(shared_assets) if a.name == name)
+    result = pipeline.rig(open_stage(str(asset.usda)), pipeline.RigOptions(weights=False))
+    score = accuracy.score_character(asset.joints(), accuracy.predicted_roles(result))
+    assert score["errors"]["l_knee"] <= 2.3 and score["errors"]["r_knee"] <= 2.3, score["errors"]

@@ -4,8 +4,8 @@ Everything here is in the normalised frame (x left, y up, z forward, feet on y =
 
 - Arms: the march starts inside the arm just outside the armpit, goes out to the hand tip and back
   in to the armpit's cross-section; the first barycenter is the shoulder joint (Arm), and elbow and
-  wrist split the chain by the template's bone-length ratios (the paper's method); an arm built
-  of rigid parts bends between them (``joints_arms.articulation``).
+  wrist split the chain by the template's bone-length ratios (the paper's method); a limb built
+  of rigid parts bends between them (``joints_march.articulation``: elbows and knees).
 - Legs: horizontal fans from just under the crotch down to the sole; the ankle where the slices
   start to reach forward into the foot (the instep), the knee halfway between hip and ankle (thigh
   and shank are of equal length: Drillis & Contini 0.245 H and 0.246 H).  The hip joint (UpLeg):
@@ -34,9 +34,9 @@ import numpy as np
 from . import template
 from .bodymap import SIDES, BodyMap
 from .errors import RigFailure
-from .joints_arms import _arm_chain, _wrist_from_slices, arm_region, articulation
-from .joints_legs import _femoral_head, _hidden_crotch, _leg_chain, _leg_joints
-from .joints_march import BRIDGE, STEP
+from .joints_arms import _arm_chain, _wrist_from_slices, arm_region
+from .joints_legs import _femoral_head, _hidden_crotch, _knee_between_parts, _leg_chain, _leg_joints
+from .joints_march import BRIDGE, STEP, articulation
 from .joints_trunk import _core_depth, _neck_band, _torso_depth
 from .raycast import RayScene
 from .silhouette import Silhouette
@@ -85,6 +85,7 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap) -> Placement:
                          "(a skirt or a coat hides it): hip placed where it meets the other leg")
         crotch_heights.append(crotch_y)
         hip, knee, ankle, toe, toe_end = _leg_joints(leg, crotch_y, _femoral_head(crotch_y))
+        knee = _knee_between_parts(scene, leg, hip, knee, ankle)
         joints[f"{prefix}UpLeg"] = hip
         joints[f"{prefix}Leg"] = knee
         joints[f"{prefix}Foot"] = ankle

@@ -92,48 +92,6 @@ def _arm_chain(scene, sil, bmap, side):
     return Chain(points=points, slices=slices, stop_reason=outward.stop_reason), entry
 
 
-# Where an arm is built of rigid parts, the elbow is looked for this far (a share of the shoulder-to-
-# wrist length) either side of where the ratio puts it: the upper arm of a robot or a mannequin runs
-# from 0.3 to 0.8 of shoulder-to-wrist, a human's 0.56 (Drillis & Contini).
-_ARTICULATION_WINDOW = 0.25
-# A part's end cap faces along the arm (within ~45 degrees) and lies on the arm's axis (within half
-# its radius of the chain): a sleeve's wall or the arm's own skin, grazed where the chain bends, do not.
-_CAP_FACING = 0.7
-_CAP_OFF_AXIS = 0.5
-
-
-def articulation(scene, arm: Chain, at: float, reach: float) -> float:
-    """Arc length along ``arm`` of the joint between two of its rigid parts nearest ``at``, within
-    ``at`` +- ``_ARTICULATION_WINDOW * reach``; ``at`` itself where the arm shows none there.
-
-    A robot's or a mannequin's arm is built of separate parts and bends only between them: one
-    ray along the arm's axis meets the end caps that close one part and open the next (a human
-    arm of one skin has none inside it).  The joint goes to the cap nearest where the template's
-    ratio puts it.  Measured: Quaternius_Robot's elbows 7.1-11.6 -> 2.0-2.5 % of height from the
-    artist's, RobotExpressive's 9.8-10.0 -> 2.0-2.3 %.
-    """
-    window = _ARTICULATION_WINDOW * reach
-    start, end = arm.at_length(at - window), arm.at_length(at + window)
-    length = float(np.linalg.norm(end - start))
-    if length <= 0:
-        return at
-    d = (end - start) / length
-    _, dist, tri = scene.all_hits(start[None], d[None], max_hits=_ROOT_LAYERS)
-    if len(dist) == 0:
-        return at
-    corners = scene.vertices[scene.faces[tri]]
-    normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-18)[:, None]
-    hit = start + dist[:, None] * d
-    off_axis = np.linalg.norm(hit[:, None] - arm.points[None], axis=2).min(axis=1)
-    radius = float(np.median([sl.radius for sl in arm.slices]))
-    cap = (np.abs(normal @ d) > _CAP_FACING) & (dist <= length) & (off_axis <= _CAP_OFF_AXIS * radius)
-    if not cap.any():
-        return at
-    s = at - window + dist[cap]
-    return float(s[np.argmin(np.abs(s - at))])
-
-
 # Surfaces looked through along the arm's axis, in from its entry, for a wall across the arm's root
 # (a part's end, a sleeve's edge, a segment of a mannequin's arm may come first: a handful).
 _ROOT_LAYERS = 16

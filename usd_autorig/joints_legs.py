@@ -9,7 +9,7 @@ from scipy import ndimage
 
 from . import template
 from .errors import NotHumanoidError
-from .joints_march import BRIDGE, STEP, _extend, _within
+from .joints_march import BRIDGE, STEP, _extend, _within, articulation
 from .silhouette import nearest_run, row_runs
 from .slices import Chain, cast_slice, find_inside, march
 
@@ -201,6 +201,19 @@ def _leg_joints(leg: Chain, crotch_y: float, hip_y: float | None = None):
     toe = np.array([sole_slice.barycenter[0], toe_y, z_back + 0.72 * (z_front - z_back)])
     toe_end = np.array([toe[0], toe_y, z_front])
     return hip, knee, ankle, toe, toe_end
+
+
+def _knee_between_parts(scene, leg: Chain, hip, knee, ankle) -> np.ndarray:
+    """The knee moved to the joint between the thigh's and the shin's parts of a leg built of rigid
+    parts (``articulation``), at the chain's point at that height; ``knee`` itself elsewhere."""
+    arc, ys = leg.arc_length(), leg.points[:, 1]
+
+    def at_height(y):  # the chain runs downward
+        return float(np.interp(-y, -ys, arc))
+
+    at = at_height(knee[1])
+    moved = articulation(scene, leg, at, max(at_height(ankle[1]) - at_height(hip[1]), 1e-6))
+    return knee if moved == at else _chain_at_height(leg.points, float(leg.at_length(moved)[1]))
 
 
 def _crossing(before: float, after: float, threshold: float) -> float:
