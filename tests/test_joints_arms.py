@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from usd_autorig.joints_arms import _hidden_entry, _shoulder_depth
+from usd_autorig.joints_arms import _block_middle, _hidden_entry, _shoulder_depth
 from usd_autorig.raycast import RayScene
 
 
@@ -50,23 +50,24 @@ def test_an_arm_of_one_skin_with_the_torso_turns_at_the_torsos_side(lowered):
     scene = _scene([[-0.30, 0.55, -0.05], [0.60, 0.65, 0.05]])  # the arm's inside runs on past the root
     a = np.radians(lowered)
     out_dir = np.array([np.cos(a), -np.sin(a), 0.0])
-    depth = _shoulder_depth(scene, ENTRY, ENTRY - 0.25 * out_dir, out_dir, ARM_RADIUS)
-    assert depth == pytest.approx(ARM_RADIUS * min(np.tan(a), 1.0), abs=1e-9)
+    depth, walled = _shoulder_depth(scene, ENTRY, ENTRY - 0.25 * out_dir, out_dir, ARM_RADIUS)
+    assert depth == pytest.approx(ARM_RADIUS * min(np.tan(a), 1.0), abs=1e-9) and not walled
 
 
 def test_an_arm_pushed_into_a_torso_block_turns_a_radius_inside_it():
     """The torso's wall runs across the arm's root (a tube pushed into a block): the joint is a radius
     inside, in a T as lowered."""
     scene = _scene([[-0.15, 0.30, -0.10], [0.15, 0.90, 0.10]], [[0.05, 0.55, -0.05], [0.60, 0.65, 0.05]])
-    assert _shoulder_depth(scene, ENTRY, ANCHOR, np.array([1.0, 0.0, 0.0]), ARM_RADIUS) == ARM_RADIUS
+    assert _shoulder_depth(scene, ENTRY, ANCHOR, np.array([1.0, 0.0, 0.0]), ARM_RADIUS) == (ARM_RADIUS, True)
 
 
 @pytest.mark.parametrize("name, before", [("Quaternius_Alien", 6.3), ("Quaternius_Female_Casual", 5.5),
-                                          ("KayKit_Knight", 0.9)])
+                                          ("KayKit_Knight", 0.9), ("KenneyMini_male-a", 7.2)])
 def test_t_pose_shoulders_turn_where_the_body_says(shared_assets, name, before):
     """In a T, one skin: the shoulder at the torso's side (Quaternius_Alien's and _Female_Casual's upper
     arms were a radius inside it, 6.3 and 5.5 % of height off); a blocky torso the arms are pushed
-    into: a radius inside (KayKit's artist too)."""
+    into: a radius inside (KayKit's artist too), at the block's middle depth (KenneyMini_male-a's
+    arm tubes sit in its front half: 7.2 % off at the tube's depth)."""
     from benchmarks import accuracy, common
     from usd_autorig import pipeline
     from usd_autorig.read import open_stage
@@ -89,6 +90,16 @@ def test_robot_elbows_at_the_joint_between_their_arm_parts(shared_assets, name):
     result = pipeline.rig(open_stage(str(asset.usda)), pipeline.RigOptions(weights=False))
     score = accuracy.score_character(asset.joints(), accuracy.predicted_roles(result))
     assert score["errors"]["l_elbow"] <= 3.5 and score["errors"]["r_elbow"] <= 3.5, score["errors"]
+
+
+def test_an_arm_pushed_into_the_front_of_a_block_turns_at_the_blocks_middle_depth():
+    from types import SimpleNamespace
+
+    scene = _scene([[-0.15, 0.30, -0.10], [0.15, 0.90, 0.10]], [[0.05, 0.55, 0.02], [0.60, 0.65, 0.10]])
+    sil = SimpleNamespace(front=np.array([[0.10, np.nan]]))
+    assert _block_middle(scene, sil, np.array([0.10, 0.60, 0.06])) == pytest.approx(0.0, abs=1e-6)
+    # Nothing along the ray (a joint off the body): its own depth.
+    assert _block_middle(scene, sil, np.array([0.90, 0.60, 0.06])) == 0.06
 
 
 def _rig_variant(shared_assets, name, degrees):

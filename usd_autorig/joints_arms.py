@@ -88,7 +88,11 @@ def _arm_chain(scene, sil, bmap, side):
     # radius the other way.
     if side not in bmap.freed:
         radius = float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]]))
-        points = np.vstack([points[0] - _shoulder_depth(scene, entry, anchor, out_dir, radius) * out_dir, points])
+        inward, walled = _shoulder_depth(scene, entry, anchor, out_dir, radius)
+        joint = points[0] - inward * out_dir
+        if walled:
+            joint[2] = _block_middle(scene, sil, joint)
+        points = np.vstack([joint, points])
     return Chain(points=points, slices=slices, stop_reason=outward.stop_reason), entry
 
 
@@ -97,8 +101,9 @@ def _arm_chain(scene, sil, bmap, side):
 _ROOT_LAYERS = 16
 
 
-def _shoulder_depth(scene, entry, anchor, out_dir, radius) -> float:
-    """How far in from the armpit's cross-section, along the arm, the shoulder joint lies.
+def _shoulder_depth(scene, entry, anchor, out_dir, radius) -> tuple[float, bool]:
+    """How far in from the armpit's cross-section, along the arm, the shoulder joint lies, and
+    whether a wall crosses the arm's root (the arm is pushed into the torso's block).
 
     On one skin, the arm's inside opens into the torso's and the arm turns about a point on the
     torso's side: an arm of radius r lowered by an angle a from a T touches the side wall, its fold
@@ -107,7 +112,8 @@ def _shoulder_depth(scene, entry, anchor, out_dir, radius) -> float:
     Where the torso's wall runs across the arm's root instead (a surface met along the arm's axis
     within a radius of the armpit's cross-section: a tube pushed into a block, the blocky chibis'
     and the robots' arms), the arm turns about a point inside the block, a radius in, so that its
-    root stays inside the wall as it swings.  Measured on the 20 shared characters (in a T or an
+    root stays inside the wall as it swings (and at the block's middle depth: ``_block_middle``).
+    Measured on the 20 shared characters (in a T or an
     A): a radius in everywhere 3.10 % mean error, this 2.99 % (Quaternius_Alien's upper arms 6.3 ->
     2.0 %, _Female_Casual's 5.5 -> 2.1 %, the walled KayKit, Kenney and robot arms unchanged); the
     lowered copies, at 45 degrees and below already a radius in, unchanged.
@@ -115,9 +121,23 @@ def _shoulder_depth(scene, entry, anchor, out_dir, radius) -> float:
     _, dist, _ = scene.all_hits(np.asarray(entry, float)[None], -out_dir[None], max_hits=_ROOT_LAYERS)
     root = float((np.asarray(entry[:2]) - np.asarray(anchor[:2])) @ out_dir[:2])
     if np.any(np.abs(dist - root) <= radius):
-        return radius
+        return radius, True
     lowered = max(-float(out_dir[1]), 0.0) / max(float(np.hypot(out_dir[0], out_dir[2])), 1e-6)
-    return radius * min(lowered, 1.0)
+    return radius * min(lowered, 1.0), False
+
+
+def _block_middle(scene, sil, joint) -> float:
+    """Depth of the middle of the body along the frontal ray through the joint's (x, y): from the
+    first surface to the last.  An arm pushed into a torso block turns in a socket at the block's
+    middle, wherever on the block's side the arm's tube is set (KenneyMini_male-a's sit in its
+    front half: the upper arms 6.9-7.2 -> 2.1-2.3 % of height from the artist's).  The first and
+    the last surface, not the shells' pairing: the tube's walls inside the block would pair wrong.
+    """
+    z_front = float(np.nanmax(sil.front)) + 1.0
+    _, dist, _ = scene.all_hits(np.array([[joint[0], joint[1], z_front]]), np.array([[0.0, 0.0, -1.0]]))
+    if len(dist) < 2:
+        return float(joint[2])
+    return z_front - 0.5 * float(dist[0] + dist[-1])
 
 
 # Surfaces looked through along a ray for an arm hidden behind the torso's front (torso, arm, torso
