@@ -87,7 +87,12 @@ def _arm_chain(scene, sil, bmap, side):
     # upper-arm joint 6.4 % of height from the artist's with the radius, 5.4 % without, 6.1 % a
     # radius the other way.
     if side not in bmap.freed:
-        radius = float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]]))
+        # The arm's radius at its root: of its first slices, or over its first quarter where that
+        # is less (a slice at the armpit grazing the torso reads wide), not a cuff's or a sleeve
+        # block's further out (KenneyMini_female-a's upper arms 6.1-6.9 -> 5.3-5.5 %, the robots'
+        # 0.1-1.2 % nearer).
+        radius = min(float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]])),
+                     float(np.median([s.radius for s in slices[:_ROOT_SLICES]])))
         inward, walled = _shoulder_depth(scene, entry, anchor, out_dir, radius)
         joint = points[0] - inward * out_dir
         if walled:
@@ -95,6 +100,9 @@ def _arm_chain(scene, sil, bmap, side):
         points = np.vstack([joint, points])
     return Chain(points=points, slices=slices, stop_reason=outward.stop_reason), entry
 
+
+# Slices at the arm's root its radius is read from (3 march steps: 0.024 of height).
+_ROOT_SLICES = 3
 
 # Surfaces looked through along the arm's axis, in from its entry, for a wall across the arm's root
 # (a part's end, a sleeve's edge, a segment of a mannequin's arm may come first: a handful).
