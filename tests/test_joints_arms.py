@@ -131,3 +131,11 @@ def test_a_cut_free_arm_the_march_left_at_its_cuff_ends_in_its_own_region(shared
     there, not the chain prolonged along the hand's line and depth (9 and 16 % of height off)."""
     _, score = _rig_variant(shared_assets, "KenneyMini_male-a", 70.0)
     assert score["errors"]["l_upperarm"] <= 7.5 and score["errors"]["r_upperarm"] <= 7.5, score["errors"]
+
+
+def test_a_cut_free_arm_pushed_into_a_torso_block_turns_inside_it(shared_assets):
+    """KenneyMini_male-a lowered 70 degrees: its arms cut free along seams are tubes pushed into the
+    torso block; the joint a radius inside the block from the seam's top (5.5-5.8 % of height off
+    at the seam's top itself)."""
+    _, score = _rig_variant(shared_assets, "KenneyMini_male-a", 70.0)
+    assert score["errors"]["l_upperarm"] <= 3.5 and score["errors"]["r_upperarm"] <= 3.5, score["errors"]

@@ -86,18 +86,27 @@ def _arm_chain(scene, sil, bmap, side):
     # shared set's lowered copies whose arms were cut free (36 arms at 45, 70 and 80 degrees): the
     # upper-arm joint 6.4 % of height from the artist's with the radius, 5.4 % without, 6.1 % a
     # radius the other way.
+    # The arm's radius at its root: of its first slices, or over its first quarter where that is
+    # less (a slice at the armpit grazing the torso reads wide), not a cuff's or a sleeve block's
+    # further out (KenneyMini_female-a's upper arms 6.1-6.9 -> 5.3-5.5 %, the robots' 0.1-1.2 %
+    # nearer).
+    radius = min(float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]])),
+                 float(np.median([s.radius for s in slices[:_ROOT_SLICES]])))
     if side not in bmap.freed:
-        # The arm's radius at its root: of its first slices, or over its first quarter where that
-        # is less (a slice at the armpit grazing the torso reads wide), not a cuff's or a sleeve
-        # block's further out (KenneyMini_female-a's upper arms 6.1-6.9 -> 5.3-5.5 %, the robots'
-        # 0.1-1.2 % nearer).
-        radius = min(float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]])),
-                     float(np.median([s.radius for s in slices[:_ROOT_SLICES]])))
         inward, walled = _shoulder_depth(scene, entry, anchor, out_dir, radius)
         joint = points[0] - inward * out_dir
         if walled:
             joint[2] = _block_middle(scene, sil, joint)
         points = np.vstack([joint, points])
+    elif side not in bmap.hidden and _shoulder_depth(scene, entry, anchor, out_dir, radius)[1]:
+        # Cut free and pushed into a torso block (a wall across its root, as in a T): the joint a
+        # radius inside the block from the seam's top, toward the body's middle.  Not for an arm
+        # sunk into the torso's shell (``hidden``): every ray along it meets the shell's walls.
+        # Measured: KenneyMini_male-a's upper arms at 45-80 degrees 3.2-5.8 -> 0.9-4.9 %, all the
+        # lowered copies 3.24 -> 3.19 % (KayKit's mixed: Barbarian at 45 5.3 -> 2.3 %, Knight at 45
+        # 0.5 -> 3.3 %).
+        points = points.copy()
+        points[0, 0] -= SIGN[side] * radius
     return Chain(points=points, slices=slices, stop_reason=outward.stop_reason), entry
 
 
