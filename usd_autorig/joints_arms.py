@@ -11,7 +11,7 @@ from skimage.draw import polygon
 from .bodymap import SIGN
 from .errors import NotHumanoidError
 from .inside import face_orientation, sphere_directions
-from .joints_march import BRIDGE, STEP, _extend, _within
+from .joints_march import _SPREAD, BRIDGE, STEP, _extend, _within, parallel_hits, seen_by_several
 from .silhouette import nearest_run
 from .slices import _MIN_HIT_SHARE, Chain, cast_slice, find_inside, march
 
@@ -113,10 +113,6 @@ def _arm_chain(scene, sil, bmap, side):
 # Slices at the arm's root its radius is read from (3 march steps: 0.024 of height).
 _ROOT_SLICES = 3
 
-# Surfaces looked through along the arm's axis, in from its entry, for a wall across the arm's root
-# (a part's end, a sleeve's edge, a segment of a mannequin's arm may come first: a handful).
-_ROOT_LAYERS = 16
-
 
 def _shoulder_depth(scene, entry, anchor, out_dir, radius) -> tuple[float, bool]:
     """How far in from the armpit's cross-section, along the arm, the shoulder joint lies, and
@@ -126,8 +122,8 @@ def _shoulder_depth(scene, entry, anchor, out_dir, radius) -> tuple[float, bool]
     torso's side: an arm of radius r lowered by an angle a from a T touches the side wall, its fold
     (the armpit) r tan(a) out along the arm from that point (0 in a T, r at 45 degrees; lowered
     further the arm lies against the body and the fold is where the contact ends: at most r).
-    Where the torso's wall runs across the arm's root instead (a surface met along the arm's axis
-    within a radius of the armpit's cross-section: a tube pushed into a block, the blocky chibis'
+    Where the torso's wall runs across the arm's root instead (a surface met by rays along the
+    arm's axis within a radius of the armpit's cross-section, by several side by side: a tube pushed into a block, the blocky chibis'
     and the robots' arms), the arm turns about a point inside the block, a radius in, so that its
     root stays inside the wall as it swings (and at the block's middle depth: ``_block_middle``).
     Measured on the 20 shared characters (in a T or an
@@ -135,9 +131,10 @@ def _shoulder_depth(scene, entry, anchor, out_dir, radius) -> tuple[float, bool]
     2.0 %, _Female_Casual's 5.5 -> 2.1 %, the walled KayKit, Kenney and robot arms unchanged); the
     lowered copies, at 45 degrees and below already a radius in, unchanged.
     """
-    _, dist, _ = scene.all_hits(np.asarray(entry, float)[None], -out_dir[None], max_hits=_ROOT_LAYERS)
+    ray, dist, _, _ = parallel_hits(scene, entry, -out_dir, _SPREAD * radius)
     root = float((np.asarray(entry[:2]) - np.asarray(anchor[:2])) @ out_dir[:2])
-    if np.any(np.abs(dist - root) <= radius):
+    wall = np.abs(dist - root) <= radius
+    if wall.any() and seen_by_several(dist[wall], ray[wall], radius).any():
         return radius, True
     lowered = max(-float(out_dir[1]), 0.0) / max(float(np.hypot(out_dir[0], out_dir[2])), 1e-6)
     return radius * min(lowered, 1.0), False
