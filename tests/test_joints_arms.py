@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from usd_autorig.joints_arms import _hidden_entry
+from usd_autorig.joints_arms import _block_middle, _hidden_entry, _shoulder_depth
 from usd_autorig.raycast import RayScene
 
 
@@ -34,6 +34,72 @@ def test_the_entry_of_a_hidden_arm_is_inside_the_arm_not_the_torso(arm_z):
 def test_a_hidden_entry_outside_every_part_is_none():
     scene = _scene(TORSO)
     assert _hidden_entry(scene, np.array([[0.5, 0.4, 0.0]]), np.array([0.0, -1.0, 0.0])) is None
+
+
+# An arm along +x at shoulder height, its underside at 0.55 (radius 0.05), the armpit's cross-section at
+# x = 0.15 (the torso's side).
+ARM_RADIUS = 0.05
+ANCHOR = np.array([0.15, 0.55, 0.0])
+ENTRY = np.array([0.40, 0.60, 0.0])
+
+
+@pytest.mark.parametrize("lowered", [0.0, 30.0, 45.0, 70.0])
+def test_an_arm_of_one_skin_with_the_torso_turns_at_the_torsos_side(lowered):
+    """No wall across the arm's root (its inside opens into the torso's): the joint lies r tan(a) in
+    from the armpit's cross-section, the fold of an arm lowered by a (at most a radius)."""
+    scene = _scene([[-0.30, 0.55, -0.05], [0.60, 0.65, 0.05]])  # the arm's inside runs on past the root
+    a = np.radians(lowered)
+    out_dir = np.array([np.cos(a), -np.sin(a), 0.0])
+    depth, walled = _shoulder_depth(scene, ENTRY, ENTRY - 0.25 * out_dir, out_dir, ARM_RADIUS)
+    assert depth == pytest.approx(ARM_RADIUS * min(np.tan(a), 1.0), abs=1e-9) and not walled
+
+
+def test_an_arm_pushed_into_a_torso_block_turns_a_radius_inside_it():
+    """The torso's wall runs across the arm's root (a tube pushed into a block): the joint is a radius
+    inside, in a T as lowered."""
+    scene = _scene([[-0.15, 0.30, -0.10], [0.15, 0.90, 0.10]], [[0.05, 0.55, -0.05], [0.60, 0.65, 0.05]])
+    assert _shoulder_depth(scene, ENTRY, ANCHOR, np.array([1.0, 0.0, 0.0]), ARM_RADIUS) == (ARM_RADIUS, True)
+
+
+@pytest.mark.parametrize("name, before", [("Quaternius_Alien", 6.3), ("Quaternius_Female_Casual", 5.5),
+                                          ("KayKit_Knight", 0.9), ("KenneyMini_male-a", 7.2)])
+def test_t_pose_shoulders_turn_where_the_body_says(shared_assets, name, before):
+    """In a T, one skin: the shoulder at the torso's side (Quaternius_Alien's and _Female_Casual's upper
+    arms were a radius inside it, 6.3 and 5.5 % of height off); a blocky torso the arms are pushed
+    into: a radius inside (KayKit's artist too), at the block's middle depth (KenneyMini_male-a's
+    arm tubes sit in its front half: 7.2 % off at the tube's depth)."""
+    from benchmarks import accuracy, common
+    from usd_autorig import pipeline
+    from usd_autorig.read import open_stage
+
+    asset = next(a for a in common.find_assets(shared_assets) if a.name == name)
+    result = pipeline.rig(open_stage(str(asset.usda)), pipeline.RigOptions(weights=False))
+    score = accuracy.score_character(asset.joints(), accuracy.predicted_roles(result))
+    for role in ("l_upperarm", "r_upperarm"):
+        assert score["errors"][role] <= max(2.5, 0.5 * before), score["errors"]
+
+
+@pytest.mark.parametrize("name", ["Quaternius_Robot", "RobotExpressive"])
+def test_robot_elbows_at_the_joint_between_their_arm_parts(shared_assets, name):
+    """Their thin upper arms end in a ball the big forearm turns on (7-10 % of height off by the ratio)."""
+    from benchmarks import accuracy, common
+    from usd_autorig import pipeline
+    from usd_autorig.read import open_stage
+
+    asset = next(a for a in common.find_assets(shared_assets) if a.name == name)
+    result = pipeline.rig(open_stage(str(asset.usda)), pipeline.RigOptions(weights=False))
+    score = accuracy.score_character(asset.joints(), accuracy.predicted_roles(result))
+    assert score["errors"]["l_elbow"] <= 3.5 and score["errors"]["r_elbow"] <= 3.5, score["errors"]
+
+
+def test_an_arm_pushed_into_the_front_of_a_block_turns_at_the_blocks_middle_depth():
+    from types import SimpleNamespace
+
+    scene = _scene([[-0.15, 0.30, -0.10], [0.15, 0.90, 0.10]], [[0.05, 0.55, 0.02], [0.60, 0.65, 0.10]])
+    sil = SimpleNamespace(front=np.array([[0.10, np.nan]]))
+    assert _block_middle(scene, sil, np.array([0.10, 0.60, 0.06])) == pytest.approx(0.0, abs=1e-6)
+    # Nothing along the ray (a joint off the body): its own depth.
+    assert _block_middle(scene, sil, np.array([0.90, 0.60, 0.06])) == 0.06
 
 
 def _rig_variant(shared_assets, name, degrees):
@@ -65,3 +131,11 @@ def test_a_cut_free_arm_the_march_left_at_its_cuff_ends_in_its_own_region(shared
     there, not the chain prolonged along the hand's line and depth (9 and 16 % of height off)."""
     _, score = _rig_variant(shared_assets, "KenneyMini_male-a", 70.0)
     assert score["errors"]["l_upperarm"] <= 7.5 and score["errors"]["r_upperarm"] <= 7.5, score["errors"]
+
+
+def test_a_cut_free_arm_pushed_into_a_torso_block_turns_inside_it(shared_assets):
+    """KenneyMini_male-a lowered 70 degrees: its arms cut free along seams are tubes pushed into the
+    torso block; the joint a radius inside the block from the seam's top (5.5-5.8 % of height off
+    at the seam's top itself)."""
+    _, score = _rig_variant(shared_assets, "KenneyMini_male-a", 70.0)
+    assert score["errors"]["l_upperarm"] <= 3.5 and score["errors"]["r_upperarm"] <= 3.5, score["errors"]

@@ -4,7 +4,8 @@ Everything here is in the normalised frame (x left, y up, z forward, feet on y =
 
 - Arms: the march starts inside the arm just outside the armpit, goes out to the hand tip and back
   in to the armpit's cross-section; the first barycenter is the shoulder joint (Arm), and elbow and
-  wrist split the chain by the template's bone-length ratios (the paper's method).
+  wrist split the chain by the template's bone-length ratios (the paper's method); a limb built
+  of rigid parts bends between them (``joints_march.articulation``: elbows and knees).
 - Legs: horizontal fans from just under the crotch down to the sole; the ankle where the slices
   start to reach forward into the foot (the instep), the knee halfway between hip and ankle (thigh
   and shank are of equal length: Drillis & Contini 0.245 H and 0.246 H).  The hip joint (UpLeg):
@@ -12,7 +13,8 @@ Everything here is in the normalised frame (x left, y up, z forward, feet on y =
   crotch by the share of the leg a real body has there (``template.HIP_JOINT`` over
   ``template.CROTCH``), and the Hips root at the pelvis centre above them; on a stylised body
   (short legs) where the leg meets the torso (the crotch, or where the legs meet under a skirt),
-  the Hips root between the hip joints.  See ``template.realism``.
+  the Hips root between the hip joints (lower, where the legs go on up inside the trunk's shell).
+  See ``template.realism``.
 - Torso, neck and head (the paper leaves them open): Hips between the hip joints; the neck is the
   narrowest stretch of the silhouette between the shoulders and the head top, its bottom the Neck
   joint (base of the neck) and its top the Head joint (base of the skull); Spine, Spine1 and Spine2
@@ -33,8 +35,8 @@ from . import template
 from .bodymap import SIDES, BodyMap
 from .errors import RigFailure
 from .joints_arms import _arm_chain, _wrist_from_slices, arm_region
-from .joints_legs import _femoral_head, _hidden_crotch, _leg_chain, _leg_joints
-from .joints_march import BRIDGE, STEP
+from .joints_legs import _femoral_head, _hidden_crotch, _knee_between_parts, _leg_chain, _leg_joints
+from .joints_march import BRIDGE, STEP, articulation
 from .joints_trunk import _core_depth, _neck_band, _torso_depth
 from .raycast import RayScene
 from .silhouette import Silhouette
@@ -70,7 +72,7 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap) -> Placement:
             wrist = ratios_arm.wrist * length
             notes.append(f"{side} wrist: no hand widening seen, placed by the template ratio")
         joints[f"{prefix}Arm"] = arm.points[0]
-        joints[f"{prefix}ForeArm"] = arm.at_length(ratios_arm.elbow_of_wrist * wrist)
+        joints[f"{prefix}ForeArm"] = arm.at_length(articulation(scene, arm, ratios_arm.elbow_of_wrist * wrist, wrist))
         joints[f"{prefix}Hand"] = arm.at_length(wrist)
         joints[f"{prefix}Hand_End"] = arm.points[-1]
 
@@ -83,6 +85,7 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap) -> Placement:
                          "(a skirt or a coat hides it): hip placed where it meets the other leg")
         crotch_heights.append(crotch_y)
         hip, knee, ankle, toe, toe_end = _leg_joints(leg, crotch_y, _femoral_head(crotch_y))
+        knee = _knee_between_parts(scene, leg, hip, knee, ankle)
         joints[f"{prefix}UpLeg"] = hip
         joints[f"{prefix}Leg"] = knee
         joints[f"{prefix}Foot"] = ankle
@@ -98,6 +101,14 @@ def place_joints(scene: RayScene, sil: Silhouette, bmap: BodyMap) -> Placement:
     # On a realistic body the root is the pelvis centre, above the femoral heads.
     crotch_y = float(np.mean(crotch_heights))
     hips[1] += template.realism(crotch_y) * (template.PELVIS_CENTRE - template.HIP_JOINT) / template.CROTCH * crotch_y
+    # On a stylised body whose legs go on up inside the trunk's shell (a coat's hem, a robot's hip
+    # plates: a hidden crotch), the root carries the pelvis the legs turn inside: half way down
+    # the hidden stretch of leg, and never further below the hip joints than a real pelvis' centre
+    # lies above them (a long skirt's hem is no pelvis).  Measured: KayKit's roots 4.4-5.7 ->
+    # 1.7-2.2 % of height from the artist's, Quaternius_Robot's and RobotExpressive's 4.1-6.7 ->
+    # 2.0-5.1 %; the characters without a hidden crotch unchanged.
+    hidden = crotch_y - float(bmap.crotch[1])
+    hips[1] -= (1.0 - template.realism(crotch_y)) * min(0.5 * hidden, template.PELVIS_CENTRE - template.HIP_JOINT)
     joints["Hips"] = hips
 
     neck_y, head_y, neck_x, head_x = _neck_band(sil, bmap)

@@ -11,7 +11,7 @@ from skimage.draw import polygon
 from .bodymap import SIGN
 from .errors import NotHumanoidError
 from .inside import face_orientation, sphere_directions
-from .joints_march import BRIDGE, STEP, _extend, _within
+from .joints_march import _SPREAD, BRIDGE, STEP, _extend, _within, parallel_hits, seen_by_several
 from .silhouette import nearest_run
 from .slices import _MIN_HIT_SHARE, Chain, cast_slice, find_inside, march
 
@@ -79,17 +79,79 @@ def _arm_chain(scene, sil, bmap, side):
         points = np.vstack([[top[0], top[1], depth], points])
     points = _extend(points, anchor, out_dir, at_start=True, min_gap=2 * STEP)
     points = _extend(points, tip3, out_dir, at_start=False, min_gap=2 * STEP)
-    # The shoulder joint is not at the armpit's cross-section but inside the shoulder, about one
-    # upper-arm radius further in (the humeral head sits medial to the axillary fold).  Where the
-    # arm lies against the body and a seam cut it free, the seam's top is no fold under the arm but
-    # where the contact ends, and lowered, the contact climbs the arm's inner side up to the joint:
-    # there the joint is the top's own cross-section.  Measured on the shared set's lowered copies
-    # whose arms were cut free (36 arms at 45, 70 and 80 degrees): the upper-arm joint 6.4 % of
-    # height from the artist's with the radius, 5.4 % without, 6.1 % a radius the other way.
+    # The shoulder joint is not at the armpit's cross-section but further in, by up to one
+    # upper-arm radius.  Where the arm lies against the body and a seam cut it free, the seam's top
+    # is no fold under the arm but where the contact ends, and lowered, the contact climbs the arm's
+    # inner side up to the joint: there the joint is the top's own cross-section.  Measured on the
+    # shared set's lowered copies whose arms were cut free (36 arms at 45, 70 and 80 degrees): the
+    # upper-arm joint 6.4 % of height from the artist's with the radius, 5.4 % without, 6.1 % a
+    # radius the other way.
+    # The arm's radius at its root: of its first slices, or over its first quarter where that is
+    # less (a slice at the armpit grazing the torso reads wide), not a cuff's or a sleeve block's
+    # further out (KenneyMini_female-a's upper arms 6.1-6.9 -> 5.3-5.5 %, the robots' 0.1-1.2 %
+    # nearer).
+    radius = min(float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]])),
+                 float(np.median([s.radius for s in slices[:_ROOT_SLICES]])))
     if side not in bmap.freed:
-        radius = float(np.median([s.radius for s in slices[: max(3, len(slices) // 4)]]))
-        points = np.vstack([points[0] - radius * out_dir, points])
+        inward, walled = _shoulder_depth(scene, entry, anchor, out_dir, radius)
+        joint = points[0] - inward * out_dir
+        if walled:
+            joint[2] = _block_middle(scene, sil, joint)
+        points = np.vstack([joint, points])
+    elif side not in bmap.hidden and _shoulder_depth(scene, entry, anchor, out_dir, radius)[1]:
+        # Cut free and pushed into a torso block (a wall across its root, as in a T): the joint a
+        # radius inside the block from the seam's top, toward the body's middle.  Not for an arm
+        # sunk into the torso's shell (``hidden``): every ray along it meets the shell's walls.
+        # Measured: KenneyMini_male-a's upper arms at 45-80 degrees 3.2-5.8 -> 0.9-4.9 %, all the
+        # lowered copies 3.24 -> 3.19 % (KayKit's mixed: Barbarian at 45 5.3 -> 2.3 %, Knight at 45
+        # 0.5 -> 3.3 %).
+        points = points.copy()
+        points[0, 0] -= SIGN[side] * radius
     return Chain(points=points, slices=slices, stop_reason=outward.stop_reason), entry
+
+
+# Slices at the arm's root its radius is read from (3 march steps: 0.024 of height).
+_ROOT_SLICES = 3
+
+
+def _shoulder_depth(scene, entry, anchor, out_dir, radius) -> tuple[float, bool]:
+    """How far in from the armpit's cross-section, along the arm, the shoulder joint lies, and
+    whether a wall crosses the arm's root (the arm is pushed into the torso's block).
+
+    On one skin, the arm's inside opens into the torso's and the arm turns about a point on the
+    torso's side: an arm of radius r lowered by an angle a from a T touches the side wall, its fold
+    (the armpit) r tan(a) out along the arm from that point (0 in a T, r at 45 degrees; lowered
+    further the arm lies against the body and the fold is where the contact ends: at most r).
+    Where the torso's wall runs across the arm's root instead (a surface met by rays along the
+    arm's axis within a radius of the armpit's cross-section, by several side by side: a tube pushed into a block, the blocky chibis'
+    and the robots' arms), the arm turns about a point inside the block, a radius in, so that its
+    root stays inside the wall as it swings (and at the block's middle depth: ``_block_middle``).
+    Measured on the 20 shared characters (in a T or an
+    A): a radius in everywhere 3.10 % mean error, this 2.99 % (Quaternius_Alien's upper arms 6.3 ->
+    2.0 %, _Female_Casual's 5.5 -> 2.1 %, the walled KayKit, Kenney and robot arms unchanged); the
+    lowered copies, at 45 degrees and below already a radius in, unchanged.
+    """
+    ray, dist, _, _ = parallel_hits(scene, entry, -out_dir, _SPREAD * radius)
+    root = float((np.asarray(entry[:2]) - np.asarray(anchor[:2])) @ out_dir[:2])
+    wall = np.abs(dist - root) <= radius
+    if wall.any() and seen_by_several(dist[wall], ray[wall], radius).any():
+        return radius, True
+    lowered = max(-float(out_dir[1]), 0.0) / max(float(np.hypot(out_dir[0], out_dir[2])), 1e-6)
+    return radius * min(lowered, 1.0), False
+
+
+def _block_middle(scene, sil, joint) -> float:
+    """Depth of the middle of the body along the frontal ray through the joint's (x, y): from the
+    first surface to the last.  An arm pushed into a torso block turns in a socket at the block's
+    middle, wherever on the block's side the arm's tube is set (KenneyMini_male-a's sit in its
+    front half: the upper arms 6.9-7.2 -> 2.1-2.3 % of height from the artist's).  The first and
+    the last surface, not the shells' pairing: the tube's walls inside the block would pair wrong.
+    """
+    z_front = float(np.nanmax(sil.front)) + 1.0
+    _, dist, _ = scene.all_hits(np.array([[joint[0], joint[1], z_front]]), np.array([[0.0, 0.0, -1.0]]))
+    if len(dist) < 2:
+        return float(joint[2])
+    return z_front - 0.5 * float(dist[0] + dist[-1])
 
 
 # Surfaces looked through along a ray for an arm hidden behind the torso's front (torso, arm, torso
