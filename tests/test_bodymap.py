@@ -387,24 +387,26 @@ def _seam_step_by_loops(value, origin, steps, gain):
             out[:d] = a[-d:]
         return out
 
+    def allowed(t, j, tp, p):
+        """A move from (turned tp, step p) to (turned t, step j): the step changes by at most one,
+        a seam never turns back out, and it is turned from its first step toward the middle on."""
+        return abs(p - j) <= 1 and tp <= t and not (t and _SEAM_STEPS[j] < 0) \
+            and (tp == 1 or (_SEAM_STEPS[j] > 0) == bool(t))
+
     _, k, w = value.shape
-    inward = _SEAM_STEPS > 0
     new, new_origin = np.full((2, k, w), -np.inf), np.full((2, k, w), -1)
     came = np.full((2, k, w), -1, dtype=np.int8)
-    for t in range(2):
-        for j in range(k):
-            if t == 1 and _SEAM_STEPS[j] < 0:
+    states = [(t, j) for t in range(2) for j in range(k)]
+    for t, j in states:
+        for tp, p in states:  # in order: on a tie the first move met stays
+            if not allowed(t, j, tp, p):
                 continue
-            for tp in range(t + 1):
-                if tp == 0 and bool(inward[j]) != (t == 1):
-                    continue
-                for p in range(max(j - 1, 0), min(j + 2, k)):
-                    moved = shifted(value[tp, p], steps[j], -np.inf)
-                    better = moved > new[t, j]
-                    new[t, j][better] = moved[better]
-                    new_origin[t, j][better] = shifted(origin[tp, p], steps[j], -1)[better]
-                    came[t, j][better] = tp * k + p
-            new[t, j] += gain - _SEAM_STEP_COST[j]
+            moved = shifted(value[tp, p], steps[j], -np.inf)
+            better = moved > new[t, j]
+            new[t, j][better] = moved[better]
+            new_origin[t, j][better] = shifted(origin[tp, p], steps[j], -1)[better]
+            came[t, j][better] = tp * k + p
+        new[t, j] += gain - _SEAM_STEP_COST[j]
     return new, new_origin, came
 
 
