@@ -635,3 +635,62 @@ def test_the_belly_between_the_hips_and_spine_joints_turns_with_the_spine(t_pose
     legs = ("UpLeg", "Leg", "Foot", "ToeBase", "Toe_End")
     turned = [j for j in range(len(NAMES)) if j != J["Hips"] and not NAMES[j].endswith(legs)]  # by a spine twist
     assert ours[belly][:, turned].sum(axis=1).min() > hips_owned[belly][:, turned].sum(axis=1).max()
+
+
+def _voxel_shell(filled, pitch, origin):
+    """One closed skin around the filled voxels (marching cubes), as a Trimesh in world units; ``origin``
+    the first voxel's centre, the skin on the voxels' faces."""
+    from trimesh.voxel import ops
+
+    mesh = ops.matrix_to_marching_cubes(np.pad(filled, 1), pitch=pitch)
+    mesh.apply_translation(np.asarray(origin, float) - pitch)
+    if mesh.volume < 0:
+        mesh.invert()
+    return mesh
+
+
+@pytest.mark.parametrize("one_skin", [True, False])
+def test_the_underside_of_the_shoulder_past_the_armpit_is_the_arm(one_skin):
+    """clavicle_owner with the arm joint further out along the clavicle than the torso's side: under
+    the shoulder, past the torso's wall (weights_template.armpit_reach), a skin running on from the
+    torso into the arm is the arm's root (the upper arm's), while the chest's side inside the wall and
+    a torso block whose arm is a part of its own keep the chest."""
+    from usd_autorig.weights import bone_segments
+    from usd_autorig.weights_mesh import _components, _scene_normals
+    from usd_autorig.weights_template import clavicle_owner
+
+    pitch = 0.01
+    x = (np.arange(120) + 0.5) * pitch - 0.6
+    y = (np.arange(40) + 0.5) * pitch + 0.45
+    z = (np.arange(16) + 0.5) * pitch - 0.08
+    gx, gy, _ = np.meshgrid(x, y, z, indexing="ij")
+    torso = (np.abs(gx) < 0.14) & (gy < 0.81)
+    arms = (gy > 0.75) & (gy < 0.81) & (np.abs(gx) >= 0.14)
+    origin = (x[0], y[0], z[0])
+    if one_skin:
+        mesh = _voxel_shell(torso | arms, pitch, origin)
+    else:  # the arms parts of their own, a hair apart from the block
+        mesh = trimesh.util.concatenate([_voxel_shell(torso, pitch, origin),
+                                         _voxel_shell(arms & (np.abs(gx) > 0.15), pitch, origin)])
+    vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces, dtype=np.int64)
+    scene = RayScene(vertices, faces)
+    pos = skeleton({**T_ARMS, "LeftShoulder": (0.04, 0.79, 0.0), "LeftArm": (0.21, 0.78, 0.0)})
+    starts, ends, owner = bone_segments(pos, PARENTS, NAMES)
+    owners = np.unique(owner)
+    col = {j: c for c, j in enumerate(owners)}
+    clavicle = int(np.flatnonzero(owner == J["LeftShoulder"])[0])
+    probes = np.array([[0.18, 0.75, 0.0],    # under the shoulder, past the torso's side
+                       [0.12, 0.76, 0.08],   # the chest's front inside the side
+                       [0.18, 0.81, 0.0]])   # the top of the shoulder
+    points = vertices[np.argmin(np.linalg.norm(vertices[None] - probes[:, None], axis=2), axis=1)]
+    everything = np.vstack([points, vertices])
+    label = _components(len(vertices), faces)
+    label = np.concatenate([label[np.argmin(np.linalg.norm(vertices[None] - probes[:, None], axis=2), axis=1)], label])
+    seg = np.full((len(everything), 1), clavicle)
+    owner_col = np.searchsorted(owners, owner)
+    got = clavicle_owner(everything, seg, starts, ends, owner, owners, owner_col, PARENTS, NAMES, scene,
+                         _scene_normals(scene), label)[:3, 0]
+    plain = clavicle_owner(everything, seg, starts, ends, owner, owners, owner_col, PARENTS, NAMES)[:3, 0]
+    assert plain.tolist() == [col[J["Spine2"]], col[J["Spine2"]], col[J["LeftShoulder"]]]
+    under = col[J["LeftArm"]] if one_skin else col[J["Spine2"]]
+    assert got.tolist() == [under, col[J["Spine2"]], col[J["LeftShoulder"]]]

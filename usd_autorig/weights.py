@@ -216,7 +216,8 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     shared = use & (seg_dist <= ref[:, None] * SHARED_FACTOR + 1e-12)
     rows = np.broadcast_to(np.arange(len(points))[:, None], shared.shape)[shared]
     share = 1.0 / shared.sum(axis=1)
-    target = clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names if clavicle else None)
+    target = clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names if clavicle else None,
+                            scene, scene_normals, label)
     if hips and bones == "template":
         target = hip_owner(points, seg, target, starts, ends, owner, owners, parents, names,
                            _crotch_height(body, scene))

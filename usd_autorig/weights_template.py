@@ -80,17 +80,65 @@ def rigid_units(names, owners):
     return tuple((tuple(col[n] for n in group), col[group[-1]]) for group in RIGID_UNITS if all(n in col for n in group))
 
 
-def clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names):
+def armpit_reach(starts, ends, bones, scene, scene_normals=None):
+    """((len(bones),) distance, (len(bones), 3) point): how far the torso's side lies out from each clavicle bone's start along its
+    horizontal direction, just under the arm's root (nan where unknown: no scene, or a ray finds no
+    wall).  The arm's root radius is the distance up from the arm joint (its end) to the shoulder's
+    top, which the joint sits under on the arm's axis even where it is pushed into a torso block; a
+    ray from the chest out along the clavicle at that radius below the joint meets the torso's side
+    below the armpit, the chest's lateral edge whatever the joint's depth in the shoulder."""
+    out, at = np.full(len(bones), np.nan), np.full((len(bones), 3), np.nan)
+    if scene is None or not len(bones):
+        return out, at
+    up = np.array([0.0, 1.0, 0.0])
+    top = scene.first_hits(ends[bones], np.broadcast_to(up, (len(bones), 3)))
+    radius = top.distance
+    flat = (ends[bones] - starts[bones]) * np.array([1.0, 0.0, 1.0])
+    length = np.linalg.norm(flat, axis=1)
+    ok = np.isfinite(radius) & (length > 0)
+    if not ok.any():
+        return out, at
+    direction = flat[ok] / length[ok, None]
+    origin = starts[bones][ok].copy()
+    origin[:, 1] = ends[bones][ok, 1] - ARMPIT_BELOW * radius[ok]
+    wall = scene.first_hits(origin, direction)
+    distance = wall.distance
+    if scene_normals is not None:  # the torso's wall is where the ray leaves it, not a part sunk into it
+        leaves = np.zeros(len(distance), dtype=bool)
+        leaves[wall.hit] = np.einsum("mk,mk->m", direction[wall.hit], scene_normals[wall.triangle[wall.hit]]) > 0
+        distance = np.where(leaves, distance, np.nan)
+    out[np.flatnonzero(ok)] = distance
+    at[np.flatnonzero(ok)] = origin + distance[:, None] * direction
+    return out, at
+
+
+# The torso's side is read this many arm-root radii under the arm joint (armpit_reach): one is the
+# arm's underside, a little more is the torso's wall below the armpit.
+ARMPIT_BELOW = 1.25
+
+
+def clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names, scene=None,
+                   scene_normals=None, label=None):
     """(n, k) owner column heating each point through each candidate bone.  A clavicle (a template
     ``*Shoulder`` joint) heats only the points above its bone, the top of the shoulder where artists
-    paint it; the chest and armpit below it are its parent's (the chest bone's)."""
+    paint it; the chest and armpit below it are its parent's (the chest bone's), out to the torso's
+    side (armpit_reach, with a ``scene``).  Beyond it, on a skin that runs on from the torso into the
+    arm (``label``: the points' shells), the underside of the shoulder is the arm's root, the upper
+    arm's, however far out along the clavicle the arm joint sits.  Measured (benchmarks/weights.py on
+    hips5's joints, whose shoulders sit further out): coarse 88.8 -> 89.3 % (Quaternius_Goblin 78.8
+    -> 81.2, Male_Casual 81.8 -> 86.1, Alien 87.1 -> 88.4, Knight 83.2 -> 84.7), no character lower;
+    on the joints before hips5 90.4 -> 90.3 % (GodotPlatformerRobot 87.6 -> 84.8)."""
     target = owner_col[seg]
     if names is None:
         return target
     parents = np.asarray(parents)
     leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
     col = {j: c for c, j in enumerate(owners)}
-    for b in np.flatnonzero([leaf[o] in CLAVICLES and parents[o] in col for o in owner]):
+    bones = np.flatnonzero([leaf[o] in CLAVICLES and parents[o] in col for o in owner])
+    kids = np.flatnonzero(parents >= 0)
+    child = kids if len(kids) == len(owner) else None
+    walls, wall_points = armpit_reach(starts, ends, bones, scene, scene_normals)
+    for b, wall, wall_point in zip(bones, walls, wall_points):
         hit = seg == b
         if not hit.any():
             continue
@@ -99,6 +147,23 @@ def clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents,
         t = np.clip((points[rows] - starts[b]) @ axis / max(axis @ axis, 1e-300), 0.0, 1.0)
         below = (points[rows, 1] < starts[b, 1] + t * axis[1]) | (t < CLAVICLE_INNER)
         target[rows[below], np.nonzero(hit)[1][below]] = col[parents[owner[b]]]
+        arm = child[b] if child is not None else -1
+        flat = axis * np.array([1.0, 0.0, 1.0])
+        # A wall inside the clavicle's inner part is an inner shell's (armour, a robot's chest piece),
+        # not the torso's side: the chest's own part is that far out anyway.
+        if not (np.isfinite(wall) and arm in col and wall > CLAVICLE_INNER * np.linalg.norm(flat)):
+            continue
+        out = flat / np.linalg.norm(flat)
+        reach = (points - starts[b]) @ out
+        beyond = below & (reach[rows] > wall)
+        if label is not None:
+            # One skin from the torso into the arm (the armpit a rigger paints): the wall's shell goes
+            # on out past the arm joint.  A torso block with the arm a part of its own keeps its side.
+            skin = label[np.argmin(np.linalg.norm(points - wall_point, axis=1))]
+            if reach[label == skin].max() <= np.linalg.norm(flat):
+                continue
+            beyond &= label[rows] == skin
+            target[rows[beyond], np.nonzero(hit)[1][beyond]] = col[arm]
     return target
 
 
