@@ -694,3 +694,25 @@ def test_the_underside_of_the_shoulder_past_the_armpit_is_the_arm(one_skin):
     assert plain.tolist() == [col[J["Spine2"]], col[J["Spine2"]], col[J["LeftShoulder"]]]
     under = col[J["LeftArm"]] if one_skin else col[J["Spine2"]]
     assert got.tolist() == [under, col[J["Spine2"]], col[J["LeftShoulder"]]]
+
+
+def test_a_belt_is_heated_by_the_bones_inside_it_not_the_arm_beside_it(monkeypatch):
+    """A low-poly belt box around the hips (8 corners, a separate shell the hips' bones pass inside, as
+    KenneyMini's) with the arms hanging beside it: its corners see no bone and are about as near the
+    forearm's bone as the hips', yet only the bones inside it heat it (weights_contact.own_bones);
+    without the rule the arms take it whole."""
+    from usd_autorig import weights_contact
+
+    parts, pos = humanoid(DOWN_ARMS)
+    parts["belt"] = trimesh.creation.box(extents=(0.32, 0.06, 0.4))
+    parts["belt"].apply_translation((0.0, 0.5, 0.0))
+    vertices, faces, slices = concatenate(parts)
+    belt = np.arange(len(vertices))[slices["belt"]]
+    scene = RayScene(vertices, faces)
+    arm = [J[n] for n in NAMES if n.startswith(("LeftArm", "LeftFore", "LeftHand", "RightArm", "RightFore", "RightHand"))]
+    sw = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene)
+    check_valid(sw, len(vertices))
+    assert dense(sw)[belt][:, arm].sum(axis=1).max() < 0.05
+    monkeypatch.setattr(weights_contact, "OWN_BONES", False)
+    leaky = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene)
+    assert np.isin(leaky.indices[belt, 0], arm).mean() > 0.5

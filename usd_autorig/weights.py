@@ -41,7 +41,7 @@ from .weights_bones import rigger_bones
 from .weights_mesh import (  # noqa: F401  (re-exported: tests and the voxel method use them here)
     MIN_TRIANGLE_AREA, WELD_DISTANCE, _components, _non_degenerate, _outward_face_normals, _scene_normals,
     _vertex_normals, _weld)
-from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid
+from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid, own_bones
 from .weights_template import (HANGING_SHARE, between_legs, clavicle_owner, hip_owner, limb_owners, owner_axes,
                                rigid_units, spine_segment_owner, trunk_bones)
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
@@ -186,7 +186,8 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
             seg[loose], seg_dist[loose], sight[loose] = trunk[sub[0]], sub[1], sub[2]
     # A bone much farther than the nearest does not heat the vertex even if it sees it: on top of the
     # head a vertex may see a shoulder through the skull and not the head bone beside it.
-    in_range = seg_dist <= VISIBLE_RANGE * seg_dist[:, :1] + 1e-12
+    own = own_bones(points, tri, label, starts, ends, seg)  # a belt's corners: not the arm beside it
+    in_range = (seg_dist <= VISIBLE_RANGE * seg_dist[:, :1] + 1e-12) & own
     clear = (sight == CLEAR) & in_range
     through = (sight == THROUGH_SKIN) & in_range
     # Clear sight first; a path into another surface only when no bone is in clear sight (clothing
@@ -211,7 +212,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
 
     # The bones a vertex is heated by: the nearest it sees and those within SHARED_FACTOR of it; a
     # vertex that sees none is heated by its nearest bones regardless of visibility.
-    use = np.where(seen[:, None], visible, True)
+    use = np.where(seen[:, None], visible, own)
     ref = np.where(use, seg_dist, np.inf).min(axis=1)
     shared = use & (seg_dist <= ref[:, None] * SHARED_FACTOR + 1e-12)
     rows = np.broadcast_to(np.arange(len(points))[:, None], shared.shape)[shared]

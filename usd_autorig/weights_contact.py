@@ -178,18 +178,35 @@ INSIDE_WINDING = 0.5
 
 
 def loose_shells(points, tri, label, starts, ends) -> np.ndarray:
-    """(label count,) bool: the separate shells (not the largest) that no bone passes inside, by the
-    generalised winding number of each shell at points along every bone (Jacobson et al. 2013; libigl's
-    fast version holds on open sheets): a cape, a hood, hair, a skirt's sheet in front of the legs."""
-    out = np.zeros(label.max() + 1, dtype=bool)
+    """(label count,) bool: the separate shells (not the largest) that no bone passes inside
+    (shell_bones): a cape, a hood, hair, a skirt's sheet in front of the legs."""
+    present = np.zeros(label.max() + 1, dtype=bool)
+    if len(tri) == 0:
+        return present
+    present[label[tri[:, 0]]] = True
+    out = present & ~shell_bones(points, tri, label, starts, ends).any(axis=1)
+    out[_largest_shell(points, tri, label, len(present))] = False
+    return out
+
+
+def _largest_shell(points, tri, label, count):
+    face_shell = label[tri[:, 0]]
+    a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
+    return int(np.argmax(np.bincount(face_shell, weights=np.linalg.norm(np.cross(b - a, c - a), axis=1),
+                                     minlength=count)))
+
+
+def shell_bones(points, tri, label, starts, ends) -> np.ndarray:
+    """(label count, bones) bool: the bones passing inside each separate shell (the largest, the body,
+    has none here), by the generalised winding number of each shell at points along every bone
+    (Jacobson et al. 2013; libigl's fast version holds on open sheets)."""
+    out = np.zeros((label.max() + 1, len(starts)), dtype=bool)
     if len(tri) == 0:
         return out
     t = np.linspace(0.0, 1.0, 9)
     samples = (starts[:, None] + t[None, :, None] * (ends - starts)[:, None]).reshape(-1, 3)
     face_shell = label[tri[:, 0]]
-    a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
-    area = np.bincount(face_shell, weights=np.linalg.norm(np.cross(b - a, c - a), axis=1), minlength=len(out))
-    body = int(np.argmax(area))
+    body = _largest_shell(points, tri, label, len(out))
     # Outside a shell's bounding box its winding number is under 1/2 (it lies in a half-space away from
     # the point), so only shells whose box holds a bone point need the winding test.
     corner = points[tri].reshape(-1, 3)
@@ -201,16 +218,33 @@ def loose_shells(points, tri, label, starts, ends) -> np.ndarray:
     boxed = np.zeros(len(out), dtype=bool)
     for chunk in np.array_split(np.arange(len(out)), max(1, len(out) // 512)):  # bounded memory
         boxed[chunk] = np.all((samples[None] >= lo[chunk, None]) & (samples[None] <= hi[chunk, None]), axis=2).any(axis=1)
-    present = np.zeros(len(out), dtype=bool)
-    present[face_shell] = True
-    out[:] = present & ~boxed
-    out[body] = False
     boxed[body] = False
-    if not (present & boxed).any():
+    if not boxed.any():
         return out
     import igl  # here, not above: a one-shell character (a scan) never needs libigl's 0.07 s import
 
-    for s in np.flatnonzero(present & boxed):
+    for s in np.flatnonzero(boxed):
         winding = igl.fast_winding_number(points, np.ascontiguousarray(tri[face_shell == s]), samples)
-        out[s] = np.abs(winding).max() < INSIDE_WINDING
+        out[s] = (np.abs(winding) >= INSIDE_WINDING).reshape(len(starts), len(t)).any(axis=1)
     return out
+
+
+# A separate shell that bones pass inside (a belt, a glove, a boot, a helmet) is heated by those bones
+# only (own_bones): its far corners are not a neighbouring limb's however near it lies.
+OWN_BONES = True
+
+
+def own_bones(points, tri, label, starts, ends, seg) -> np.ndarray:
+    """(n, k) bool: candidate bone ``seg`` may heat the point: always, unless the point's shell is a
+    separate one that some bones pass inside and this bone is not among them.  A wide belt box's
+    corners, a fifth of the height from every bone, are otherwise about as near a hanging arm as the
+    hips inside it.  Measured (benchmarks/weights.py, hips5's joints): coarse 89.3 -> 90.1 %
+    (KenneyMini_male-a 88.3 -> 96.7, whose belt box the arms took; KenneyMini_female-a 92.6 -> 98.2,
+    KayKit_Knight 90.7 -> 92.4, RobotExpressive 95.8 -> 96.5; KayKit_Barbarian 92.1 -> 92.0),
+    deformation 0.534 -> 0.531 %, kept seams 4.57 -> 4.48 %; --skin-only unchanged (86.7 %); on the
+    joints before hips5 90.3 -> 90.8 % (kept seams 4.97 -> 6.01 %, Quaternius_Robot)."""
+    if not OWN_BONES or len(tri) == 0:
+        return np.ones(seg.shape, dtype=bool)
+    inside = shell_bones(points, tri, label, starts, ends)
+    keep = inside[label[:, None], seg] | ~inside.any(axis=1)[label][:, None]
+    return keep | ~keep.any(axis=1)[:, None]  # none of its candidates inside: all of them, as before
