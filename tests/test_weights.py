@@ -716,3 +716,30 @@ def test_a_belt_is_heated_by_the_bones_inside_it_not_the_arm_beside_it(monkeypat
     monkeypatch.setattr(weights_contact, "OWN_BONES", False)
     leaky = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene)
     assert np.isin(leaky.indices[belt, 0], arm).mean() > 0.5
+
+
+def test_the_belly_begins_at_the_hip_joints_even_with_the_root_below_them(monkeypatch):
+    """A stylised body's root half way down the legs' hidden stretch, under the hip joints: the
+    spine's bone from it (weights_template.belly_from_hip_joints) starts at the hip joints' height, so
+    the pelvis between the root and the hip joints is more the hips' and less the belly's (the spine's)."""
+    from usd_autorig import weights_template
+
+    parts, pos = humanoid(T_ARMS)
+    pos[J["Hips"], 1] = 0.45  # under the hip joints (0.49)
+    vertices, faces, slices = concatenate(parts)
+    scene = RayScene(vertices, faces)
+    torso = np.arange(len(vertices))[slices["torso"]]
+    front = torso[(vertices[torso, 2] > 0.07) & (np.abs(vertices[torso, 0]) < 0.05)
+                  & (vertices[torso, 1] > 0.475) & (vertices[torso, 1] < 0.49)]
+    assert len(front) > 2
+    starts, ends, owner = bone_segments(pos, PARENTS, NAMES)
+    owner = weights_template.spine_segment_owner(owner, PARENTS, NAMES)
+    moved = weights_template.belly_from_hip_joints(starts, ends, owner, PARENTS, NAMES)
+    belly = int(np.flatnonzero(np.all(ends == pos[J["Spine"]], axis=1))[0])
+    assert moved[belly, 1] == pytest.approx(0.49) and np.delete(moved, belly, 0).tolist() == np.delete(starts, belly, 0).tolist()
+    ours = dense(compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene))
+    monkeypatch.setattr(weights_template, "belly_from_hip_joints", lambda starts, *a: starts)
+    root_up = dense(compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene))
+    # The box's front lies far from every bone, so its weights are diffused: the shift is a few percent.
+    assert (ours[front, J["Hips"]] - root_up[front, J["Hips"]]).min() > 0.01
+    assert (root_up[front, J["Spine"]] - ours[front, J["Spine"]]).min() > 0.01

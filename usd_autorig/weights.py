@@ -43,7 +43,7 @@ from .weights_mesh import (  # noqa: F401  (re-exported: tests and the voxel met
     _vertex_normals, _weld)
 from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid, own_bones
 from .weights_template import (HANGING_SHARE, between_legs, clavicle_owner, hip_owner, limb_owners, owner_axes,
-                               rigid_units, spine_segment_owner, trunk_bones)
+                               rigid_units, spine_bones, trunk_bones)
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
 from .weights_mirror import symmetrize
 from .weights_voxel import compute_voxel_weights
@@ -151,7 +151,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         raise ValueError("the skeleton has no bones")
     body = _body_joint(positions, owner, names)  # the hips, which own the most bones before the next line
     if spine and bones == "template":
-        owner = spine_segment_owner(owner, parents, names)
+        starts, owner = spine_bones(starts, ends, owner, parents, names)
     owners, owner_col = np.unique(owner, return_inverse=True)  # the joints that get weight
     n = len(vertices)
     if n == 0:

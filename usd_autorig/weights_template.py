@@ -269,3 +269,37 @@ def hip_owner(points, seg, target, starts, ends, owner, owners, parents, names, 
             side = raw > GROIN_FROM
             target[rows[side], slot[side]] = col[child[b]]
     return target
+
+
+def belly_from_hip_joints(starts, ends, owner, parents, names):
+    """(B, 3) bone starts with the spine's bone from the hips joint (spine_segment_owner) beginning no
+    lower than the hip joints: where a stylised body's root sits below them (halfway down the legs'
+    hidden stretch), the pelvis between the root and the hip joints stays the hips' (their bones to
+    the thighs cover it), and the belly, the spine's, begins at the hip joints' height as artists
+    paint it, wherever the root is."""
+    if names is None:
+        return starts
+    parents = np.asarray(parents)
+    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    child = np.flatnonzero(parents >= 0)
+    if len(child) != len(owner):
+        return starts
+    thighs = [c for c in child if leaf[c] in THIGHS]
+    belly = [b for b, c in enumerate(child) if leaf[c] == SPINE and owner[b] == c]
+    if len(thighs) != 2 or len(belly) != 1:
+        return starts
+    b = belly[0]
+    hip_y = np.mean([ends[np.flatnonzero(child == c)[0], 1] for c in thighs])
+    rise = ends[b, 1] - starts[b, 1]
+    if not (starts[b, 1] < hip_y < ends[b, 1]) or rise <= 0:
+        return starts
+    starts = np.array(starts, copy=True)
+    starts[b] = starts[b] + (hip_y - starts[b, 1]) / rise * (ends[b] - starts[b])
+    return starts
+
+
+def spine_bones(starts, ends, owner, parents, names):
+    """(starts, owner) of the template's bones with the belly the spine's (spine_segment_owner) from
+    the hip joints' height up (belly_from_hip_joints)."""
+    owner = spine_segment_owner(owner, parents, names)
+    return belly_from_hip_joints(starts, ends, owner, parents, names), owner
