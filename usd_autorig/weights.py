@@ -41,7 +41,7 @@ from .weights_bones import rigger_bones
 from .weights_mesh import (  # noqa: F401  (re-exported: tests and the voxel method use them here)
     MIN_TRIANGLE_AREA, WELD_DISTANCE, _components, _non_degenerate, _outward_face_normals, _scene_normals,
     _vertex_normals, _weld)
-from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid, own_bones
+from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid, own_bones, shell_bones
 from .weights_template import (HANGING_SHARE, between_legs, clavicle_owner, hip_owner, limb_owners, owner_axes,
                                rigid_units, spine_bones, trunk_bones)
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
@@ -170,14 +170,14 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         scene_normals = _scene_normals(scene)
     seg, seg_dist, sight = _nearest_bones(points, normals, starts, ends, scene, scene_normals)
     trunk = trunk_bones(owner, names) if layers else np.zeros(0, dtype=np.int64)
-    no_bone = None  # the shells no bone passes inside (weights_contact.loose_shells), once
+    inside = shell_bones(points, tri, label, starts, ends)  # the bones inside each separate shell
+    no_bone = loose_shells(points, tri, label, starts, ends, inside)  # the shells none is inside
     if len(trunk) >= seg.shape[1] and len(tri):
         # A separate shell with no bone inside it (a cape, a hood, hair) hangs from the trunk: its
         # bones are the spine's and the head's, not the thighs' its hem reaches down to.
         # ... if it hangs from there at all: part of it nearest a trunk bone (not a hand's piece).
         near_trunk = np.bincount(label, weights=np.isin(seg[:, 0], trunk), minlength=label.max() + 1)
         near_trunk /= np.maximum(np.bincount(label, minlength=label.max() + 1), 1)
-        no_bone = loose_shells(points, tri, label, starts, ends)
         hanging = no_bone & (near_trunk >= HANGING_SHARE)
         loose = np.flatnonzero(hanging[label] & active)
         if len(loose):
@@ -186,7 +186,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
             seg[loose], seg_dist[loose], sight[loose] = trunk[sub[0]], sub[1], sub[2]
     # A bone much farther than the nearest does not heat the vertex even if it sees it: on top of the
     # head a vertex may see a shoulder through the skull and not the head bone beside it.
-    own = own_bones(points, tri, label, starts, ends, seg)  # a belt's corners: not the arm beside it
+    own = own_bones(label, seg, inside)  # a belt's corners: not the arm beside it
     in_range = (seg_dist <= VISIBLE_RANGE * seg_dist[:, :1] + 1e-12) & own
     clear = (sight == CLEAR) & in_range
     through = (sight == THROUGH_SKIN) & in_range
@@ -246,8 +246,6 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         if coupling is not None:
             close_seams(w, *coupling, fixed)
         elif seams != "none":
-            if no_bone is None:
-                no_bone = loose_shells(points, tri, label, starts, ends)
             close_touching_seams(points, tri, label, w, fixed, body, no_bone,
                                  related_owners(owners, parents), seams, owner_parent_columns(owners, parents),
                                  limb_owners(names, owners))

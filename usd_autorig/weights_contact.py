@@ -177,14 +177,16 @@ def close_seams(w, point, corners, bary, fixed):
 INSIDE_WINDING = 0.5
 
 
-def loose_shells(points, tri, label, starts, ends) -> np.ndarray:
+def loose_shells(points, tri, label, starts, ends, inside=None) -> np.ndarray:
     """(label count,) bool: the separate shells (not the largest) that no bone passes inside
-    (shell_bones): a cape, a hood, hair, a skirt's sheet in front of the legs."""
+    (shell_bones, or ``inside`` as it computed it): a cape, a hood, hair, a skirt's sheet in front of
+    the legs."""
     present = np.zeros(label.max() + 1, dtype=bool)
     if len(tri) == 0:
         return present
     present[label[tri[:, 0]]] = True
-    out = present & ~shell_bones(points, tri, label, starts, ends).any(axis=1)
+    inside = shell_bones(points, tri, label, starts, ends) if inside is None else inside
+    out = present & ~inside.any(axis=1)
     out[_largest_shell(points, tri, label, len(present))] = False
     return out
 
@@ -234,17 +236,17 @@ def shell_bones(points, tri, label, starts, ends) -> np.ndarray:
 OWN_BONES = True
 
 
-def own_bones(points, tri, label, starts, ends, seg) -> np.ndarray:
-    """(n, k) bool: candidate bone ``seg`` may heat the point: always, unless the point's shell is a
-    separate one that some bones pass inside and this bone is not among them.  A wide belt box's
+def own_bones(label, seg, inside) -> np.ndarray:
+    """(n, k) bool: candidate bone ``seg`` may heat the point: always, unless the point's shell (``label``)
+    is a separate one that some bones pass inside (``inside``, shell_bones) and this bone is not among
+    them (and one of its candidates is).  A wide belt box's
     corners, a fifth of the height from every bone, are otherwise about as near a hanging arm as the
     hips inside it.  Measured (benchmarks/weights.py, hips5's joints): coarse 89.3 -> 90.1 %
     (KenneyMini_male-a 88.3 -> 96.7, whose belt box the arms took; KenneyMini_female-a 92.6 -> 98.2,
     KayKit_Knight 90.7 -> 92.4, RobotExpressive 95.8 -> 96.5; KayKit_Barbarian 92.1 -> 92.0),
     deformation 0.534 -> 0.531 %, kept seams 4.57 -> 4.48 %; --skin-only unchanged (86.7 %); on the
     joints before hips5 90.3 -> 90.8 % (kept seams 4.97 -> 6.01 %, Quaternius_Robot)."""
-    if not OWN_BONES or len(tri) == 0:
+    if not OWN_BONES:
         return np.ones(seg.shape, dtype=bool)
-    inside = shell_bones(points, tri, label, starts, ends)
     keep = inside[label[:, None], seg] | ~inside.any(axis=1)[label][:, None]
     return keep | ~keep.any(axis=1)[:, None]  # none of its candidates inside: all of them, as before
