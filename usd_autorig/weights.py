@@ -41,9 +41,9 @@ from .weights_bones import rigger_bones
 from .weights_mesh import (  # noqa: F401  (re-exported: tests and the voxel method use them here)
     MIN_TRIANGLE_AREA, WELD_DISTANCE, _components, _non_degenerate, _outward_face_normals, _scene_normals,
     _vertex_normals, _weld)
-from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid
+from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid, own_bones, shell_bones
 from .weights_template import (HANGING_SHARE, between_legs, clavicle_owner, hip_owner, limb_owners, owner_axes,
-                               rigid_units, spine_segment_owner, trunk_bones)
+                               rigid_units, spine_bones, trunk_bones)
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
 from .weights_mirror import symmetrize
 from .weights_voxel import compute_voxel_weights
@@ -151,7 +151,7 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         raise ValueError("the skeleton has no bones")
     body = _body_joint(positions, owner, names)  # the hips, which own the most bones before the next line
     if spine and bones == "template":
-        owner = spine_segment_owner(owner, parents, names)
+        starts, owner = spine_bones(starts, ends, owner, parents, names)
     owners, owner_col = np.unique(owner, return_inverse=True)  # the joints that get weight
     n = len(vertices)
     if n == 0:
@@ -170,14 +170,14 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         scene_normals = _scene_normals(scene)
     seg, seg_dist, sight = _nearest_bones(points, normals, starts, ends, scene, scene_normals)
     trunk = trunk_bones(owner, names) if layers else np.zeros(0, dtype=np.int64)
-    no_bone = None  # the shells no bone passes inside (weights_contact.loose_shells), once
+    inside = shell_bones(points, tri, label, starts, ends)  # the bones inside each separate shell
+    no_bone = loose_shells(points, tri, label, starts, ends, inside)  # the shells none is inside
     if len(trunk) >= seg.shape[1] and len(tri):
         # A separate shell with no bone inside it (a cape, a hood, hair) hangs from the trunk: its
         # bones are the spine's and the head's, not the thighs' its hem reaches down to.
         # ... if it hangs from there at all: part of it nearest a trunk bone (not a hand's piece).
         near_trunk = np.bincount(label, weights=np.isin(seg[:, 0], trunk), minlength=label.max() + 1)
         near_trunk /= np.maximum(np.bincount(label, minlength=label.max() + 1), 1)
-        no_bone = loose_shells(points, tri, label, starts, ends)
         hanging = no_bone & (near_trunk >= HANGING_SHARE)
         loose = np.flatnonzero(hanging[label] & active)
         if len(loose):
@@ -186,7 +186,8 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
             seg[loose], seg_dist[loose], sight[loose] = trunk[sub[0]], sub[1], sub[2]
     # A bone much farther than the nearest does not heat the vertex even if it sees it: on top of the
     # head a vertex may see a shoulder through the skull and not the head bone beside it.
-    in_range = seg_dist <= VISIBLE_RANGE * seg_dist[:, :1] + 1e-12
+    own = own_bones(label, seg, inside)  # a belt's corners: not the arm beside it
+    in_range = (seg_dist <= VISIBLE_RANGE * seg_dist[:, :1] + 1e-12) & own
     clear = (sight == CLEAR) & in_range
     through = (sight == THROUGH_SKIN) & in_range
     # Clear sight first; a path into another surface only when no bone is in clear sight (clothing
@@ -211,12 +212,13 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
 
     # The bones a vertex is heated by: the nearest it sees and those within SHARED_FACTOR of it; a
     # vertex that sees none is heated by its nearest bones regardless of visibility.
-    use = np.where(seen[:, None], visible, True)
+    use = np.where(seen[:, None], visible, own)
     ref = np.where(use, seg_dist, np.inf).min(axis=1)
     shared = use & (seg_dist <= ref[:, None] * SHARED_FACTOR + 1e-12)
     rows = np.broadcast_to(np.arange(len(points))[:, None], shared.shape)[shared]
     share = 1.0 / shared.sum(axis=1)
-    target = clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names if clavicle else None)
+    target = clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents, names if clavicle else None,
+                            scene, scene_normals, label)
     if hips and bones == "template":
         target = hip_owner(points, seg, target, starts, ends, owner, owners, parents, names,
                            _crotch_height(body, scene))
@@ -244,8 +246,6 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
         if coupling is not None:
             close_seams(w, *coupling, fixed)
         elif seams != "none":
-            if no_bone is None:
-                no_bone = loose_shells(points, tri, label, starts, ends)
             close_touching_seams(points, tri, label, w, fixed, body, no_bone,
                                  related_owners(owners, parents), seams, owner_parent_columns(owners, parents),
                                  limb_owners(names, owners))
