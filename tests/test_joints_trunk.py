@@ -35,6 +35,22 @@ def test_core_depth_is_the_middle_of_the_thickest_shell(caped_torso):
     assert _core_depth(scene, sil, 0.1, 0.4) == pytest.approx(0.05, abs=1e-4)
 
 
+def test_core_depth_through_a_coat_worn_over_the_torso_is_the_bodys_middle():
+    # A coat (a closed shell) round the torso's waist: along the ray the hits run coat, torso,
+    # torso, coat.  Paired in order they make the two gaps between coat and torso solid, and the
+    # middle of the first lay in front of the body (0.165); inside any shell, the ray's one solid
+    # stretch runs from the coat's front to its back, whose middle is the torso's.
+    torso = box((0.3, 0.5, 0.2), (0.0, 0.5, 0.05))
+    coat = box((0.36, 0.2, 0.26), (0.0, 0.4, 0.05))
+    mesh = trimesh.util.concatenate([torso, coat])
+    scene = RayScene(mesh.vertices, mesh.faces)
+    lo, hi = mesh.bounds
+    sil = silhouette.frontal_silhouette(scene, lo, hi)
+    assert _core_depth(scene, sil, 0.0, 0.4) == pytest.approx(0.05, abs=1e-4)
+    # Where the coat stops, the torso alone.
+    assert _core_depth(scene, sil, 0.0, 0.65) == pytest.approx(0.05, abs=1e-4)
+
+
 def test_torso_depth_is_the_horizontal_fans_barycenter(caped_torso):
     scene, sil = caped_torso
     assert _torso_depth(scene, sil, 0.0, 0.4) == pytest.approx(0.05, abs=0.01)

@@ -19,7 +19,7 @@ def _core_depth(scene, sil, x, y) -> float:
     centre.  Hits pair up as enter/leave in front-to-back order.
     """
     z_front = sil.front[np.isfinite(sil.front)].max() + 1.0
-    ray, dist, _ = scene.all_hits(np.array([[x, y, z_front]]), np.array([[0.0, 0.0, -1.0]]))
+    ray, dist, tri = scene.all_hits(np.array([[x, y, z_front]]), np.array([[0.0, 0.0, -1.0]]))
     if len(dist) < 2:
         # Nothing solid along this ray (a gap, a lone sheet): the body's depth nearby.
         r, c = int(np.clip(sil.row(y), 0, sil.shape[0] - 1)), int(np.clip(sil.col(x), 0, sil.shape[1] - 1))
@@ -27,9 +27,32 @@ def _core_depth(scene, sil, x, y) -> float:
         mids = mids[np.isfinite(mids)]
         return float(np.median(mids)) if len(mids) else float(np.nanmedian(sil.front))
     z = z_front - dist
-    enter, leave = z[0 : len(z) - 1 : 2], z[1::2]
+    spans = _solid_spans(scene, z, tri)
+    if spans is None:
+        # Hits pair up as enter/leave in front-to-back order.
+        enter, leave = z[0 : len(z) - 1 : 2], z[1::2]
+    else:
+        enter, leave = spans
     k = int(np.argmax(enter - leave))
     return float(0.5 * (enter[k] + leave[k]))
+
+
+def _solid_spans(scene, z, tri):
+    """The stretches of a frontal ray (hits at depths ``z``, front to back, on triangles ``tri``)
+    inside any shell: entering where a triangle faces the ray, leaving where it faces away, a
+    stretch ending where no shell holds the ray any more.  Shells that overlap (a belt worn round
+    the waist, a coat over the body) then make one stretch, where pairing the hits in order would
+    make the gaps between them solid.  None where the facings do not add up (an inside-out or open
+    part): the caller pairs in order."""
+    a, b, c = (scene.vertices[scene.faces[tri, i]] for i in range(3))
+    facing_z = np.cross(b - a, c - a)[:, 2]  # the ray runs along -z: a front face has normal +z
+    step = np.where(facing_z > 0, 1, -1)
+    depth = np.cumsum(step)
+    if depth[-1] != 0 or (depth < 0).any():
+        return None
+    starts = np.flatnonzero((step > 0) & (depth == 1))
+    ends = np.flatnonzero(depth == 0)
+    return z[starts], z[ends]
 
 
 def _torso_depth(scene, sil, x, y) -> float:
