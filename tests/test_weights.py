@@ -613,6 +613,7 @@ def test_a_point_between_the_legs_goes_to_the_hips(monkeypatch):
     check_valid(sw, len(vertices))
     assert np.all(sw.indices[rows, 0] == J["Hips"])
     monkeypatch.setattr(weights_template, "BETWEEN_LEGS", 0.0)
+    monkeypatch.setattr(weights_template, "HANG_ACROSS", False)  # a loose flap across both legs hangs anyway
     torn = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=scene)
     assert np.isin(torn.indices[rows, 0], [J["LeftUpLeg"], J["RightUpLeg"]]).mean() > 0.8  # without the rule
 
@@ -743,3 +744,32 @@ def test_the_belly_begins_at_the_hip_joints_even_with_the_root_below_them(monkey
     # The box's front lies far from every bone, so its weights are diffused: the shift is a few percent.
     assert (ours[front, J["Hips"]] - root_up[front, J["Hips"]]).min() > 0.01
     assert (root_up[front, J["Spine"]] - ours[front, J["Spine"]]).min() > 0.01
+
+
+def test_a_cape_behind_both_legs_hangs_from_the_trunk(monkeypatch):
+    """A separate cape behind the back reaching down to the calves (KayKit_Rogue's): no bone inside it
+    and most of its points nearest a thigh or a shin, a fifth nearest the trunk; it reaches both sides,
+    so it hangs from the trunk (weights_template.hanging_shells) and no leg tears it apart."""
+    from usd_autorig import weights_template
+
+    parts, pos = humanoid(DOWN_ARMS)
+    cape = trimesh.creation.box(extents=(0.26, 0.6, 0.02))
+    cape.apply_translation((0.0, 0.45, -0.11))
+    for _ in range(4):
+        cape = cape.subdivide()
+    parts["cape"] = cape
+    vertices, faces, slices = concatenate(parts)
+    rows = np.arange(len(vertices))[slices["cape"]]
+    starts, ends, owner = bone_segments(pos, PARENTS, NAMES)
+    axis = ends - starts
+    t = np.clip(np.einsum("nbk,bk->nb", vertices[rows, None] - starts, axis) / np.einsum("bk,bk->b", axis, axis), 0, 1)
+    nearest = owner[np.linalg.norm(starts + t[..., None] * axis - vertices[rows, None], axis=2).argmin(axis=1)]
+    trunk = [J[n] for n in weights_template.TRUNK]
+    assert np.isin(nearest, trunk).mean() < weights_template.HANGING_SHARE  # the share alone would not hang it
+    sw = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=RayScene(vertices, faces))
+    check_valid(sw, len(vertices))
+    assert dense(sw)[rows][:, trunk].sum(axis=1).min() > 0.99
+    monkeypatch.setattr(weights_template, "HANG_ACROSS", False)
+    torn = compute_weights(vertices, faces, pos, PARENTS, NAMES, scene=RayScene(vertices, faces))
+    legs = [J[n] for n in NAMES if n.startswith(("LeftUpLeg", "LeftLeg", "RightUpLeg", "RightLeg"))]
+    assert np.isin(torn.indices[rows, 0], legs).mean() > 0.3  # without the rule the legs take it

@@ -42,7 +42,7 @@ from .weights_mesh import (  # noqa: F401  (re-exported: tests and the voxel met
     MIN_TRIANGLE_AREA, WELD_DISTANCE, _components, _non_degenerate, _outward_face_normals, _scene_normals,
     _vertex_normals, _weld)
 from .weights_contact import close_seams, contact_pairs, loose_shells, make_rigid, own_bones, shell_bones
-from .weights_template import (HANGING_SHARE, between_legs, clavicle_owner, hip_owner, limb_owners, owner_axes,
+from .weights_template import (between_legs, clavicle_owner, hanging_shells, hip_owner, limb_owners, owner_axes,
                                rigid_units, spine_bones, trunk_bones)
 from .weights_solve import _cotan_laplacian, _solve_heat  # noqa: F401  (the voxel method smooths with it)
 from .weights_mirror import symmetrize
@@ -175,10 +175,9 @@ def compute_weights(vertices, faces, positions, parents, names=None, scene: RayS
     if len(trunk) >= seg.shape[1] and len(tri):
         # A separate shell with no bone inside it (a cape, a hood, hair) hangs from the trunk: its
         # bones are the spine's and the head's, not the thighs' its hem reaches down to.
-        # ... if it hangs from there at all: part of it nearest a trunk bone (not a hand's piece).
-        near_trunk = np.bincount(label, weights=np.isin(seg[:, 0], trunk), minlength=label.max() + 1)
-        near_trunk /= np.maximum(np.bincount(label, minlength=label.max() + 1), 1)
-        hanging = no_bone & (near_trunk >= HANGING_SHARE)
+        # ... if it hangs from there at all: part of it nearest a trunk bone, or reaching both sides
+        # (a cape behind both legs), not a hand's piece (weights_template.hanging_shells).
+        hanging = hanging_shells(label, seg[:, 0], no_bone, owner, names)
         loose = np.flatnonzero(hanging[label] & active)
         if len(loose):
             normal = None if normals is None else normals[loose]

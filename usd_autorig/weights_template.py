@@ -31,6 +31,36 @@ def trunk_bones(owner, names):
     return np.flatnonzero([leaf[o] in TRUNK for o in owner])
 
 
+# A loose shell reaching both sides of the body hangs from the trunk whatever share of it is nearest a
+# trunk bone (hanging_shells).
+HANG_ACROSS = True
+
+
+def hanging_shells(label, nearest, no_bone, owner, names):
+    """(label count,) bool: the shells no bone is inside (``no_bone``, weights_contact.loose_shells)
+    that hang from the trunk, so that trunk bones alone heat them: those with HANGING_SHARE of their
+    points nearest a trunk bone (``nearest``: each point's nearest bone), and those reaching both sides
+    of the body, some points nearest a left limb's bone and some a right one's (a cape behind the back
+    and the legs, a necklace, a sheet before both legs).  One sheet across both sides cannot follow
+    either limb without tearing between them; what holds it is the trunk between them.  A cape
+    reaching down the legs is mostly nearest the thighs and shins, so the share alone depends on how
+    deep the spine sits: KayKit_Rogue's cape, a fifth nearest the trunk, went to the legs and arms
+    once its Spine joint moved from behind the back to inside it."""
+    count = label.max() + 1
+    if names is None or len(nearest) == 0:
+        return np.zeros(count, dtype=bool)
+    near_trunk = np.bincount(label, weights=np.isin(nearest, trunk_bones(owner, names)), minlength=count)
+    near_trunk /= np.maximum(np.bincount(label, minlength=count), 1)
+    from .template import JOINT_NAMES
+
+    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    side = np.array([0 if leaf[o] not in JOINT_NAMES or leaf[o] in TRUNK else
+                     1 if leaf[o].startswith("Left") else 2 if leaf[o].startswith("Right") else 0 for o in owner])
+    reach = np.zeros((count, 3), dtype=bool)
+    reach[label, side[nearest]] = True
+    return no_bone & ((near_trunk >= HANGING_SHARE) | (HANG_ACROSS & reach[:, 1] & reach[:, 2]))
+
+
 def limb_owners(names, owners):
     """(O,) bool: owners that are template limb bones (arms, legs: not the trunk and head); all False
     for a skeleton with other names (a rigger's, ``--skin-only``)."""
