@@ -27,7 +27,7 @@ def trunk_bones(owner, names):
     """Indices of the bones owned by template trunk joints (none without template names)."""
     if names is None:
         return np.zeros(0, dtype=np.int64)
-    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    leaf = _leaf_names(names)
     return np.flatnonzero([leaf[o] in TRUNK for o in owner])
 
 
@@ -53,7 +53,7 @@ def hanging_shells(label, nearest, no_bone, owner, names):
     near_trunk /= np.maximum(np.bincount(label, minlength=count), 1)
     from .template import JOINT_NAMES
 
-    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    leaf = _leaf_names(names)
     side = np.array([0 if leaf[o] not in JOINT_NAMES or leaf[o] in TRUNK else
                      1 if leaf[o].startswith("Left") else 2 if leaf[o].startswith("Right") else 0 for o in owner])
     reach = np.zeros((count, 3), dtype=bool)
@@ -68,7 +68,7 @@ def limb_owners(names, owners):
 
     if names is None:
         return np.zeros(len(owners), dtype=bool)
-    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    leaf = _leaf_names(names)
     return np.array([leaf[j] in JOINT_NAMES and leaf[j] not in TRUNK for j in owners], dtype=bool)
 
 
@@ -87,13 +87,10 @@ def spine_segment_owner(owner, parents, names):
     94.0 -> 93.5 %, whose artist paints them as hips), deformation 0.481 -> 0.477 % (KayKit_Knight's
     spine twist: 0.312 -> 0.267 %; RobotExpressive 0.728 -> 0.756 %, whose artist's spine turns none
     of the torso).  Unchanged without template names."""
-    if names is None:
+    named = _named_bones(names, parents, owner)
+    if named is None:
         return owner
-    parents = np.asarray(parents)
-    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
-    child = np.flatnonzero(parents >= 0)
-    if len(child) != len(owner):
-        return owner
+    leaf, child = named
     owner = np.array(owner, copy=True)
     belly = np.array([leaf[c] == SPINE for c in child], dtype=bool)
     owner[belly] = child[belly]
@@ -105,7 +102,7 @@ def rigid_units(names, owners):
     apart (a chibi's, a helmet) has no neck to bend, it turns with the head over neck and head."""
     if names is None:
         return ()
-    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    leaf = _leaf_names(names)
     col = {leaf[j]: c for c, j in enumerate(owners)}
     return tuple((tuple(col[n] for n in group), col[group[-1]]) for group in RIGID_UNITS if all(n in col for n in group))
 
@@ -162,7 +159,7 @@ def clavicle_owner(points, seg, starts, ends, owner, owners, owner_col, parents,
     if names is None:
         return target
     parents = np.asarray(parents)
-    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    leaf = _leaf_names(names)
     col = {j: c for c, j in enumerate(owners)}
     bones = np.flatnonzero([leaf[o] in CLAVICLES and parents[o] in col for o in owner])
     kids = np.flatnonzero(parents >= 0)
@@ -206,7 +203,7 @@ def owner_axes(positions, parents, names, owners):
         return None
     positions = np.asarray(positions, dtype=np.float64)
     parents = np.asarray(parents)
-    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    leaf = _leaf_names(names)
     children = {j: [c for c in range(len(parents)) if parents[c] == j] for j in owners}
     has_child = np.zeros(len(parents), dtype=bool)
     has_child[parents[parents >= 0]] = True
@@ -249,7 +246,7 @@ def between_legs(seg, seg_dist, target, owner, owners, parents, names):
     if names is None:
         return target
     parents = np.asarray(parents)
-    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    leaf = _leaf_names(names)
     col = {j: c for c, j in enumerate(owners)}
     thigh = [j for j in range(len(leaf)) if leaf[j] in THIGHS and j in col]
     if len(thigh) != 2 or parents[thigh[0]] != parents[thigh[1]] or parents[thigh[0]] not in col:
@@ -274,7 +271,7 @@ def hip_owner(points, seg, target, starts, ends, owner, owners, parents, names, 
     if names is None:
         return target
     parents = np.asarray(parents)
-    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+    leaf = _leaf_names(names)
     col = {j: c for c, j in enumerate(owners)}
     child = np.flatnonzero(parents >= 0)
     if len(child) != len(owner):
@@ -307,13 +304,10 @@ def belly_from_hip_joints(starts, ends, owner, parents, names):
     hidden stretch), the pelvis between the root and the hip joints stays the hips' (their bones to
     the thighs cover it), and the belly, the spine's, begins at the hip joints' height as artists
     paint it, wherever the root is."""
-    if names is None:
+    named = _named_bones(names, parents, owner)
+    if named is None:
         return starts
-    parents = np.asarray(parents)
-    leaf = [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
-    child = np.flatnonzero(parents >= 0)
-    if len(child) != len(owner):
-        return starts
+    leaf, child = named
     thighs = [c for c in child if leaf[c] in THIGHS]
     belly = [b for b, c in enumerate(child) if leaf[c] == SPINE and owner[b] == c]
     if len(thighs) != 2 or len(belly) != 1:
@@ -333,3 +327,19 @@ def spine_bones(starts, ends, owner, parents, names):
     the hip joints' height up (belly_from_hip_joints)."""
     owner = spine_segment_owner(owner, parents, names)
     return belly_from_hip_joints(starts, ends, owner, parents, names), owner
+
+
+def _leaf_names(names) -> list[str]:
+    """Each joint's own name: the last element of its path, without a namespace prefix."""
+    return [str(n).rsplit("/", 1)[-1].rsplit(":", 1)[-1] for n in names]
+
+
+def _named_bones(names, parents, owner):
+    """(leaf names, child joint of each bone) where the bones (weights.bone_segments: one per child
+    joint, in child order) carry joint names, else None."""
+    if names is None:
+        return None
+    child = np.flatnonzero(np.asarray(parents) >= 0)
+    if len(child) != len(owner):
+        return None
+    return _leaf_names(names), child
